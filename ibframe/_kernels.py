@@ -12,49 +12,56 @@ is the ``support`` nodes ``first .. first + support - 1`` with
 ``first = floor(s - support/2) + 1``.  x is always periodic (period nx h);
 y is periodic when ``periodic_y`` is true.
 
-The functions here take arrays and scalars only and do **no** input
-validation; :mod:`ibframe.coupling` validates (shapes, dtypes, contiguity,
-``support_rows_ok`` for non-periodic y) and calls them.  For memory safety the
-compiled kernels nevertheless skip stencil rows outside ``[0, ny)`` when y is
-not periodic (such a marker would silently lose part of its force, which is why
-the wrapper must reject it), and an unknown ``kid`` raises ``ValueError``.
+Work is split as the IB step uses it: :func:`stencil` computes every marker's
+weights and first indices once (and rejects non-finite markers and, with walls,
+markers whose stencil leaves the grid -- for free, in the same pass);
+:func:`spread_stencil` and :func:`interpolate_stencil` then reuse them (the
+seed's scheme spreads and interpolates at the same positions). ``spread`` and
+``interpolate`` are the one-call forms. The functions take arrays and scalars
+only; :mod:`ibframe.coupling` checks shapes and contiguity and turns a rejected
+marker into an error naming it. An unknown ``kid`` raises ``ValueError``.
 
 The plain-numpy ``spread_reference`` / ``interpolate_reference`` evaluate the
 kernel with :meth:`ibframe.delta.DeltaKernel.phi` (an independent
 implementation of the same formulas) and are meant for tests.
 
-Parallel strategy of ``spread`` (a scatter-add): colouring by row bands
---------------------------------------------------------------------------
+Speed (the seed's 350 x 700 lattice with 38,780 markers: ``ibframe bench coupled``)
+--------------------------------------------------------------------------------------
+* The stencil loop is branch-free and structure-of-arrays (W is (2 support, N)), so LLVM
+  vectorises it; the cosine weights come from one Taylor-series cos/sin pair per direction
+  (``_cos_sin_half_pi``), no libm call.
+* The 4 x 4 stencil of a marker is added (gathered) as four 4-wide vector operations per
+  component (``_axpy4x4``, ``_dot4x4``: LLVM vector IR through numba intrinsics).
+* Per-marker code is written out in the loops: a numba-inlined helper that takes arrays costs
+  a reference-count pair per call, more than the arithmetic.
+
+Parallel strategy of the spread (a scatter-add): blocks of row bands
+--------------------------------------------------------------------
 The grid rows are cut into ``nb`` horizontal bands, each at least ``support``
-rows high.  A marker belongs to the band holding its first stencil row
-(wrapped into [0, ny) when y is periodic), so it writes only into its own band
-and the next one (mod nb).  Markers are counting-sorted (stably) by band; then
-all even bands are processed in parallel (``prange``), then all odd bands.  Two
-bands of the same colour are at least one band apart, so no two threads ever
+rows high (``band_layout``). A marker belongs to the band holding its first
+stencil row (wrapped into [0, ny) when y is periodic), so it writes only into its
+own band and the next one (mod nb). Runs of consecutive markers in one band (a
+membrane's neighbours share a band) are counting-sorted by band. The bands are
+grouped into at most ``_MAX_BLOCKS`` contiguous blocks of at least two bands and
+about equal marker count. Phase 1 (parallel over blocks): each block sweeps its
+bands top-down except its first band; its top band spills into the next block's
+first band, which no one else writes in this phase. Phase 2 (parallel): the first
+band of every block; these are at least two bands apart. No two threads ever
 write the same node: race-free without atomics and without per-thread copies of
 the (2, ny, nx) grid (which would cost a 4 MB zero-fill plus a reduction per
-thread per call at the project's 354 x 700 float64 grid, about as much as the
-scatter itself, and grow with the thread count).  With
-periodic y the last band touches band 0 across the wrap, so ``nb`` is made even
-(last band odd, band 0 even); if fewer than two bands fit, everything runs as
-one serial band.
+thread). Clearing the grid is fused in: in phase 1 a block clears the rows it
+will write first (its bands but the first, and the next block's first band), so
+rows are cleared while in cache, each exactly once. ``test_band_blocks_are_race_free``
+checks the structure for every grid height.
 
-Determinism: every grid node receives its contributions in a fixed order
-(even-band markers first, then odd-band markers, each in original marker
-order) that does not depend on the thread count or on scheduling, so the
-result is bitwise identical for any number of threads (and equal to the serial
-reference to round-off).  Bands of one colour are visited in a golden-ratio
-stride permutation so that each thread's static block of bands is spread over
-the whole channel height (load balance for clustered markers).
+Determinism: the blocks depend on the marker positions only (a fixed maximum
+count, not the thread count), so every node receives its contributions in the
+same order for any number of threads: the spread is bitwise identical for any
+thread count (and equal to the serial reference to round-off).
 
-The serial part of ``spread`` is the O(N) counting sort; the stencil weights
-are computed inside the parallel loops (per-marker scratch rows, no sharing),
-one transcendental call per marker and direction (see ``_fill_weights``), and
-x/y indices are wrapped with one integer division per marker.
-
-``interpolate`` is a gather: ``prange`` over markers, each writes only its own
-``out[k, :]``, accumulating in float64.  Both accept float32 or float64 grids
-(``out`` for spread, ``u`` for interpolate); X, F are float64.  With a float32
+The interpolation is a gather: ``prange`` over markers, each writes only its own
+``out[k, :]``, accumulating in float64. Both accept float32 or float64 grids
+(``out`` for spread, ``u`` for interpolate); X, F are float64. With a float32
 ``out`` each spread contribution is computed in float64 and rounded when added.
 """
 
@@ -63,13 +70,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 from .delta import delta_by_kid
 
 __all__ = [
     "KNOWN_KIDS",
     "phi",
+    "stencil",
+    "stencil_buffers",
+    "spread_stencil",
+    "interpolate_stencil",
+    "advance_markers",
     "spread",
     "interpolate",
     "spread_reference",
@@ -136,8 +150,11 @@ def _wrap(i, n):
 
 
 _INV_FACT = [1.0 / math.factorial(n) for n in range(19)]
-_C = tuple((-1.0) ** (n // 2) * _INV_FACT[n] for n in range(0, 18, 2))   # cos series
-_S = tuple((-1.0) ** (n // 2) * _INV_FACT[n] for n in range(1, 19, 2))   # sin series
+# Taylor coefficients of cos and sin (module constants: numba freezes them into the code)
+_C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8 = (
+    (-1.0) ** (n // 2) * _INV_FACT[n] for n in range(0, 18, 2))
+_S0, _S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8 = (
+    (-1.0) ** (n // 2) * _INV_FACT[n] for n in range(1, 19, 2))
 _SQRT_HALF = math.sqrt(0.5)
 
 
@@ -147,18 +164,26 @@ def _cos_sin_half_pi(t):
     |u| <= pi/4 (truncation < 3e-18): two libm calls cost more than the rest of a marker."""
     u = 0.5 * math.pi * t - 0.75 * math.pi
     v = u * u
-    cu = _C[8]
-    su = _S[8]
-    for n in range(7, -1, -1):
-        cu = cu * v + _C[n]
-        su = su * v + _S[n]
-    su *= u
+    cu = ((((((((_C8 * v + _C7) * v + _C6) * v + _C5) * v + _C4) * v + _C3) * v + _C2) * v
+           + _C1) * v + _C0)
+    su = ((((((((_S8 * v + _S7) * v + _S6) * v + _S5) * v + _S4) * v + _S3) * v + _S2) * v
+           + _S1) * v + _S0) * u
     return -_SQRT_HALF * (cu + su), _SQRT_HALF * (cu - su)
 
 
-@njit(cache=True, fastmath=False)
-def _fill_weights(kid, support, s, first, w, k):
-    """w[k, a] = phi(s - (first + a)), a = 0 .. support-1.
+@njit(inline="always", cache=True, fastmath=False)
+def _cosine4_weights(t):
+    """The seed's cosine kernel (eq. 10) at the 4 stencil nodes of offset t = s - first in
+    [1, 2): (phi(t), phi(t - 1), phi(t - 2), phi(t - 3)); see :func:`_fill_weights`.
+    (Returns scalars: numba-inlined helpers that take arrays cost a reference-count pair per
+    call, which in a marker loop costs more than the arithmetic.)"""
+    c, q = _cos_sin_half_pi(t)
+    return 0.25 * (1.0 + c), 0.25 * (1.0 + q), 0.25 * (1.0 - c), 0.25 * (1.0 - q)
+
+
+@njit(inline="always", cache=True, fastmath=False)
+def _fill_weights(kid, support, s, first, w, k, o):
+    """w[o + a, k] = phi(s - (first + a)), a = 0 .. support-1.
 
     Fast paths evaluate the whole stencil from one sqrt (or one cos + sin), using
     exact identities of the kernels (the 4 or 3 distances differ by 1):
@@ -174,27 +199,23 @@ def _fill_weights(kid, support, s, first, w, k):
     numpy reference built on ibframe.delta.
     """
     if kid == 0 and support == 4:
-        c, q = _cos_sin_half_pi(s - first)
-        w[k, 0] = 0.25 * (1.0 + c)
-        w[k, 1] = 0.25 * (1.0 + q)
-        w[k, 2] = 0.25 * (1.0 - c)
-        w[k, 3] = 0.25 * (1.0 - q)
+        w[o, k], w[o + 1, k], w[o + 2, k], w[o + 3, k] = _cosine4_weights(s - first)
     elif kid == 1 and support == 4:
         d = s - (first + 1)
         q = math.sqrt(1.0 + 4.0 * d - 4.0 * d * d)
-        w[k, 0] = (3.0 - 2.0 * d - q) * 0.125
-        w[k, 1] = (3.0 - 2.0 * d + q) * 0.125
-        w[k, 2] = (1.0 + 2.0 * d + q) * 0.125
-        w[k, 3] = (1.0 + 2.0 * d - q) * 0.125
+        w[o + 0, k] = (3.0 - 2.0 * d - q) * 0.125
+        w[o + 1, k] = (3.0 - 2.0 * d + q) * 0.125
+        w[o + 2, k] = (1.0 + 2.0 * d + q) * 0.125
+        w[o + 3, k] = (1.0 + 2.0 * d - q) * 0.125
     elif kid == 2 and support == 3:
         d = s - (first + 1)
         q = math.sqrt(1.0 - 3.0 * d * d)
-        w[k, 0] = (2.0 - 3.0 * d - q) / 6.0
-        w[k, 1] = (1.0 + q) / 3.0
-        w[k, 2] = (2.0 + 3.0 * d - q) / 6.0
+        w[o + 0, k] = (2.0 - 3.0 * d - q) / 6.0
+        w[o + 1, k] = (1.0 + q) / 3.0
+        w[o + 2, k] = (2.0 + 3.0 * d - q) / 6.0
     else:
         for a in range(support):
-            w[k, a] = phi(kid, s - (first + a))
+            w[o + a, k] = phi(kid, s - (first + a))
 
 
 @njit(cache=True, fastmath=False)
@@ -208,24 +229,8 @@ def _check_args(kid, support, ny, nx):
 
 
 # ---------------------------------------------------------------------------
-# spreading
+# row bands of the parallel spread
 # ---------------------------------------------------------------------------
-
-
-@njit(cache=True, fastmath=False)
-def _coprime_stride(n):
-    """Integer near 0.618 n that is coprime to n (1 for n <= 2)."""
-    if n <= 2:
-        return 1
-    s = int(0.6180339887498949 * n + 0.5)
-    while True:
-        a = s
-        b = n
-        while b:
-            a, b = b, a % b
-        if a == 1:
-            return s
-        s += 1
 
 
 @njit(cache=True, fastmath=False)
@@ -246,176 +251,464 @@ def band_layout(ny, support, periodic_y):
     return nb, ny // nb
 
 
-@njit(cache=True, fastmath=False)
-def _scatter_marker(k, X, F, out, j0, wx, wy, h, x0, y0, inv_h2, kid, support, nx, ny,
-                    periodic_y):
-    """Add marker k's contribution; j0[k] is its (wrapped if periodic) first row.
+# ---------------------------------------------------------------------------
+# 4-wide vector helpers (LLVM vector IR through numba intrinsics)
+# ---------------------------------------------------------------------------
+#
+# LLVM does not vectorise the 4 x 4 stencil of one marker by itself (the loads and stores of one
+# stencil row are adjacent but numba's arrays carry no aliasing information), so the row update
+# and the row gather of the 4-point kernels are written as <4 x double> operations here. Both
+# read and write ``support = 4`` adjacent elements per row, ``stride`` elements apart, from flat
+# element offset ``p`` of a C-contiguous float32 or float64 array; float32 data are widened to
+# float64, computed, and rounded when stored (as the scalar path does). No bounds checks: the
+# callers pass only stencils that lie inside the array.
 
-    ``wx``, ``wy`` are (N, support) scratch arrays; only row k is touched, so
-    concurrent calls for different markers do not interfere.
+_I32 = ir.IntType(32)
+
+
+def _vec4_setup(context, builder, arrty, arrv):
+    ary = context.make_array(arrty)(context, builder, arrv)
+    elt = context.get_data_type(arrty.dtype)
+    return ary.data, ir.VectorType(elt, 4), ir.VectorType(ir.DoubleType(), 4), arrty.dtype.bitwidth // 8
+
+
+def _vec4_of(builder, vals):
+    v = ir.Constant(ir.VectorType(ir.DoubleType(), 4), ir.Undefined)
+    for i, x in enumerate(vals):
+        v = builder.insert_element(v, x, ir.Constant(_I32, i))
+    return v
+
+
+def _vec4_splat(builder, x):
+    v = builder.insert_element(ir.Constant(ir.VectorType(ir.DoubleType(), 4), ir.Undefined), x,
+                               ir.Constant(_I32, 0))
+    return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(_I32, 4), [0, 0, 0, 0]))
+
+
+def _vec4_row_ptr(builder, data, p, stride, b, vt):
+    off = builder.add(p, builder.mul(stride, ir.Constant(stride.type, b)))
+    return builder.bitcast(builder.gep(data, [off]), vt.as_pointer())
+
+
+def _float_array(arr):
+    return isinstance(arr, types.Array) and arr.dtype in (types.float32, types.float64)
+
+
+@intrinsic
+def _axpy4x4(typingctx, arr, p, stride, a, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
+    """arr[p + b*stride + i] += a * wy_b * wx_i for b, i in 0..3 (one vector op per row)."""
+    if not _float_array(arr):
+        return None
+    f8 = types.float64
+    sig = types.void(arr, types.intp, types.intp, f8, f8, f8, f8, f8, f8, f8, f8, f8)
+
+    def codegen(context, builder, signature, args):
+        arrv, p, stride, a = args[:4]
+        data, vt, dvt, size = _vec4_setup(context, builder, signature.args[0], arrv)
+        wx = _vec4_of(builder, args[4:8])
+        for b in range(4):
+            ptr = _vec4_row_ptr(builder, data, p, stride, b, vt)
+            old = builder.load(ptr, align=size)
+            if vt != dvt:
+                old = builder.fpext(old, dvt)
+            new = builder.fadd(old, builder.fmul(_vec4_splat(builder, builder.fmul(a, args[8 + b])),
+                                                 wx))
+            if vt != dvt:
+                new = builder.fptrunc(new, vt)
+            builder.store(new, ptr, align=size)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _dot4x4(typingctx, arr, p, stride, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
+    """sum_b wy_b sum_i arr[p + b*stride + i] wx_i (rows combined as vectors, one final sum)."""
+    if not _float_array(arr):
+        return None
+    f8 = types.float64
+    sig = f8(arr, types.intp, types.intp, f8, f8, f8, f8, f8, f8, f8, f8)
+
+    def codegen(context, builder, signature, args):
+        arrv, p, stride = args[:3]
+        data, vt, dvt, size = _vec4_setup(context, builder, signature.args[0], arrv)
+        acc = None
+        for b in range(4):
+            row = builder.load(_vec4_row_ptr(builder, data, p, stride, b, vt), align=size)
+            if vt != dvt:
+                row = builder.fpext(row, dvt)
+            term = builder.fmul(_vec4_splat(builder, args[7 + b]), row)
+            acc = term if acc is None else builder.fadd(acc, term)
+        m = builder.fmul(acc, _vec4_of(builder, args[3:7]))
+        e = [builder.extract_element(m, ir.Constant(_I32, i)) for i in range(4)]
+        return builder.fadd(builder.fadd(e[0], e[1]), builder.fadd(e[2], e[3]))
+
+    return sig, codegen
+
+
+# ---------------------------------------------------------------------------
+# stencils: weights and first indices of every marker, computed once per position
+# ---------------------------------------------------------------------------
+
+#: largest |index coordinate| accepted (beyond it int conversion is not exact)
+_S_MAX = 2.0 ** 50
+
+
+@njit(inline="always", cache=True, fastmath=False)
+def _fwrap(f, n):
+    """Integer-valued float f wrapped into [0, n) (exact for |f| < 2**50; no integer division,
+    so that the stencil loop vectorises)."""
+    r = f - n * math.floor(f / n)
+    if r >= n:
+        r -= n
+    if r < 0.0:
+        r += n
+    return r
+
+
+@njit(inline="always", cache=True, fastmath=False)
+def _stencil_index(x, y, h, x0, y0, support, periodic_y, fnx, fny, fbh, fnb):
+    """(tx, ty, first column, first row, band, ok) of a marker at (x, y) (see :func:`stencil`):
+    t = s - first are the offsets in [support/2 - 1, support/2) from which the weights follow.
+    Branch-free, so that the loop over markers vectorises."""
+    sx = (x - x0) / h
+    sy = (y - y0) / h
+    ok = abs(sx) < _S_MAX and abs(sy) < _S_MAX    # false for NaN and inf too
+    sx = sx if ok else 0.0
+    sy = sy if ok else 0.0
+    fi = math.floor(sx - 0.5 * support) + 1.0
+    fj = math.floor(sy - 0.5 * support) + 1.0
+    tx = sx - fi
+    ty = sy - fj                   # unwrapped: the true distances
+    if periodic_y:
+        fj = _fwrap(fj, fny)
+    else:
+        ok = ok and fj >= 0.0 and fj + support <= fny
+    fb = min(max(math.floor(fj / fbh), 0.0), fnb - 1.0)
+    return tx, ty, int(_fwrap(fi, fnx)) if ok else -1, int(fj) if ok else 0, int(fb), ok
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band):
+    """Stencils of all markers, shared by :func:`spread_stencil` and :func:`interpolate_stencil`.
+
+    X : (N, 2) float64 marker positions [m]; grid node (j, i) at (x0 + i h, y0 + j h).
+    Writes, for marker k (structure-of-arrays, so that this loop vectorises):
+      W[a, k], a < support          x weights phi(sx - (fi + a))  (sx = (X[k,0] - x0) / h)
+      W[support + b, k]             y weights phi(sy - (fj + b))
+      I[0, k]                       first column fi wrapped into [0, nx)
+      I[1, k]                       first row fj (wrapped into [0, ny) when periodic_y)
+      band[k]                       the spreading row band holding row I[1, k] (spread_stencil)
+    with ``first = floor(s - support/2) + 1`` (the module docstring). Returns -1, or the index of
+    the first marker that is non-finite or (walls, ``periodic_y`` false) whose stencil rows leave
+    [0, ny); such markers get ``I[0, k] = -1`` and are skipped by the spread and interpolation.
+    Parallel over markers (each writes only its own entries).
     """
-    sx = (X[k, 0] - x0) / h
-    sy = (X[k, 1] - y0) / h
-    fi = _first(sx, support)
-    fj = _first(sy, support)  # unwrapped: the weights use the true distance
-    _fill_weights(kid, support, sx, fi, wx, k)
-    _fill_weights(kid, support, sy, fj, wy, k)
-    fx = F[k, 0] * inv_h2
-    fy = F[k, 1] * inv_h2
-    iw = _wrap(fi, nx)  # one integer division per marker; then step and wrap
-    j = j0[k] - 1
+    n = X.shape[0]
+    _check_args(kid, support, ny, nx)
+    nb, bh = band_layout(ny, support, periodic_y)
+    fnx, fny, fbh, fnb = float(nx), float(ny), float(bh), float(nb)
+    for k in prange(n):          # de-interleave X first (the loops below then vectorise)
+        W[0, k] = X[k, 0]
+        W[support, k] = X[k, 1]
+    nbad = 0
+    for k in prange(n):
+        tx, ty, i0, j0, b, ok = _stencil_index(W[0, k], W[support, k], h, x0, y0, support,
+                                               periodic_y, fnx, fny, fbh, fnb)
+        W[0, k] = tx
+        W[support, k] = ty
+        I[0, k] = i0
+        I[1, k] = j0
+        band[k] = b
+        nbad += 0 if ok else 1
+    # weights from the offsets; the kernel choice stays outside the loops (numba does not fold
+    # it inside an inlined call, and a branch in the loop body stops LLVM vectorising)
+    if kid == 0 and support == 4:
+        for k in prange(n):
+            W[4, k], W[5, k], W[6, k], W[7, k] = _cosine4_weights(W[4, k])
+            W[0, k], W[1, k], W[2, k], W[3, k] = _cosine4_weights(W[0, k])
+    else:
+        for k in prange(n):
+            _fill_weights(kid, support, W[support, k], 0.0, W, k, support)
+            _fill_weights(kid, support, W[0, k], 0.0, W, k, 0)
+    if nbad > 0:
+        for k in range(n):
+            if I[0, k] < 0:
+                return k
+    return -1
+
+
+@njit(cache=True, fastmath=False)
+def _scatter_general(k, W, I, a, c, out, support, nx, ny):
+    """Add marker k's force density (a, c) (already divided by h^2) with wrap-around in x and
+    (periodic) y, any support: the rare path, a separate call."""
+    j = I[1, k] - 1
     for b in range(support):
         j += 1
-        if periodic_y:
-            if j == ny:
-                j = 0
-        elif j < 0 or j >= ny:
-            continue  # memory safety only; the wrapper rejects such markers
-        wyb = wy[k, b]
-        i = iw
-        for a in range(support):
-            w = wx[k, a] * wyb
-            out[0, j, i] += fx * w
-            out[1, j, i] += fy * w
+        if j == ny:
+            j = 0
+        wyb = W[support + b, k]
+        ax = a * wyb
+        ay = c * wyb
+        i = I[0, k]
+        for e in range(support):
+            w = W[e, k]
+            out[0, j, i] += ax * w
+            out[1, j, i] += ay * w
             i += 1
             if i == nx:
                 i = 0
 
 
+@njit(cache=True, fastmath=False)
+def _spread_runs(q0, q1, order, starts, W, I, F, out, inv_h2, support):
+    """Scatter the markers of runs order[q0:q1] (one band; see :func:`spread_stencil`). A plain
+    function called per band: its loop compiles to tighter code than inside the parallel loop."""
+    ny = out.shape[1]
+    nx = out.shape[2]
+    for q in range(q0, q1):
+        r = order[q]
+        for k in range(starts[r], starts[r + 1]):
+            i0 = I[0, k]
+            j0 = I[1, k]
+            a = F[k, 0] * inv_h2
+            c = F[k, 1] * inv_h2
+            if i0 < 0:
+                continue
+            # the per-marker code is written out here: a numba-inlined helper taking the arrays
+            # costs reference counting per marker (slower threefold)
+            if support == 4 and i0 + 4 <= nx and j0 + 4 <= ny:
+                w0, w1, w2, w3 = W[0, k], W[1, k], W[2, k], W[3, k]
+                v0, v1, v2, v3 = W[4, k], W[5, k], W[6, k], W[7, k]
+                p = j0 * nx + i0
+                _axpy4x4(out, p, nx, a, w0, w1, w2, w3, v0, v1, v2, v3)
+                _axpy4x4(out, p + ny * nx, nx, c, w0, w1, w2, w3, v0, v1, v2, v3)
+            else:
+                _scatter_general(k, W, I, a, c, out, support, nx, ny)
+
+
 @njit(parallel=True, cache=True, fastmath=False)
+def spread_stencil(W, I, band, F, out, inv_h2, support, periodic_y, accumulate):
+    """Scatter-add of marker forces with precomputed stencils (Crowl & Fogelson 2010, eq. 8):
+
+        out[c, j, i] (+)= sum_k F[k, c] / h^2  W[support + b, k] W[a, k]
+
+    over k's stencil nodes (j, i) = (I[1, k] + b, I[0, k] + a) (wrapped). ``out`` : (2, ny, nx)
+    C-contiguous float64 or float32, force density [N/m^3]: overwritten (``accumulate`` false; the
+    zeroing is fused into the band passes, so each band is cleared while it is in cache) or added
+    to. F : (N, 2) float64 [N/m]; inv_h2 = 1 / h^2 [1/m^2]; W, I, band from :func:`stencil`.
+
+    Race-free parallel scatter by colouring of row bands (module docstring): runs of markers in
+    one band are counting-sorted by band, the even bands run in parallel (in contiguous blocks
+    per thread, balanced by marker count), then the odd ones. In the even pass
+    the thread of band b owns bands b and b + 1 outright (band b + 2 starts beyond its reach), so
+    it clears both before adding; every band is cleared exactly once. Bitwise independent of the
+    number of threads.
+    """
+    n = F.shape[0]
+    ny = out.shape[1]
+    nx = out.shape[2]
+    nb, bh = band_layout(ny, support, periodic_y)
+    # runs of consecutive markers in the same band (a membrane's neighbours share a band, so
+    # there are far fewer runs than markers), counting-sorted by band (stable: index order)
+    starts = np.empty(n + 1, dtype=np.int64)
+    nr = 0
+    for k in range(n):
+        if k == 0 or band[k] != band[k - 1]:
+            starts[nr] = k
+            nr += 1
+    starts[nr] = n
+    counts = np.zeros(nb + 1, dtype=np.int64)
+    load = np.zeros(nb, dtype=np.int64)          # markers per band
+    for r in range(nr):
+        b = band[starts[r]]
+        counts[b + 1] += 1
+        load[b] += starts[r + 1] - starts[r]
+    for b in range(nb):
+        counts[b + 1] += counts[b]
+    order = np.empty(nr, dtype=np.int64)
+    fill = counts[:nb].copy()
+    for r in range(nr):
+        b = band[starts[r]]
+        order[fill[b]] = r
+        fill[b] += 1
+    nblk = min(_MAX_BLOCKS, nb // 2) if nb >= 4 else 1
+    bounds = _band_blocks(load, nb, nblk)
+    # phase 1: each block sweeps its bands top-down except its first (one pass over its rows,
+    # which stay in cache); a block's top band spills into the next block's first band, which
+    # nobody else writes in this phase
+    for blk in prange(nblk):
+        s0 = bounds[blk]
+        e0 = bounds[blk + 1]
+        if not accumulate:
+            _zero_rows(out, (s0 + 1) * bh, _band_end(e0, nb, bh, ny))
+            if periodic_y and e0 == nb:
+                _zero_rows(out, 0, _band_end(0, nb, bh, ny))      # band 0, reached by the wrap
+        for b in range(e0 - 1, s0, -1):
+            _spread_runs(counts[b], counts[b + 1], order, starts, W, I, F, out, inv_h2, support)
+    # phase 2: the first band of every block (blocks have >= 2 bands: these are >= 2 apart)
+    for blk in prange(nblk):
+        b = bounds[blk]
+        if not accumulate and b == 0 and not periodic_y:
+            _zero_rows(out, 0, _band_end(0, nb, bh, ny))
+        _spread_runs(counts[b], counts[b + 1], order, starts, W, I, F, out, inv_h2, support)
+
+
+#: most blocks of bands in :func:`spread_stencil` (a fixed number, so that the order in which a
+#: node receives its contributions does not depend on the thread count)
+_MAX_BLOCKS = 32
+
+
+@njit(inline="always", cache=True, fastmath=False)
+def _band_end(b, nb, bh, ny):
+    """End row (exclusive) of band b (ny for the last band and beyond)."""
+    return ny if b >= nb - 1 else (b + 1) * bh
+
+
+@njit(cache=True, fastmath=False)
+def _zero_rows(out, r0, r1):
+    """out[:, r0:r1, :] = 0."""
+    for c in range(out.shape[0]):
+        for j in range(r0, r1):
+            for i in range(out.shape[2]):
+                out[c, j, i] = 0.0
+
+
+@njit(cache=True, fastmath=False)
+def _band_blocks(load, nb, nblk):
+    """Split bands 0 .. nb-1 into nblk contiguous blocks of >= 2 bands (when nblk > 1) and about
+    equal marker count (``load`` per band, + 1 per band for its zeroing): (nblk + 1,) bounds."""
+    bounds = np.empty(nblk + 1, dtype=np.int64)
+    bounds[0] = 0
+    bounds[nblk] = nb
+    if nblk == 1:
+        return bounds
+    total = 0
+    for b in range(nb):
+        total += load[b] + 1
+    acc = 0
+    g = 1
+    for b in range(nb):
+        acc += load[b] + 1
+        while g < nblk and acc * nblk >= g * total:
+            bounds[g] = b + 1
+            g += 1
+    for g in range(1, nblk):               # at least 2 bands per block, room for the rest
+        lo = bounds[g - 1] + 2
+        hi = nb - 2 * (nblk - g)
+        bounds[g] = min(max(bounds[g], lo), hi)
+    return bounds
+
+
+@njit(cache=True, fastmath=False)
+def _gather_general(k, W, I, u, support, nx, ny, out):
+    """Marker k's gather with wrap-around in x and (periodic) y, any support (the rare path)."""
+    ux = 0.0
+    uy = 0.0
+    j = I[1, k] - 1
+    for b in range(support):
+        j += 1
+        if j == ny:
+            j = 0
+        rowx = 0.0
+        rowy = 0.0
+        i = I[0, k]
+        for a in range(support):
+            rowx += u[0, j, i] * W[a, k]
+            rowy += u[1, j, i] * W[a, k]
+            i += 1
+            if i == nx:
+                i = 0
+        ux += rowx * W[support + b, k]
+        uy += rowy * W[support + b, k]
+    out[k, 0] = ux
+    out[k, 1] = uy
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def interpolate_stencil(W, I, u, support, out):
+    """Gather ``out[k, c] = sum u[c, j, i] W[support + b, k] W[a, k]`` over k's stencil
+    (Crowl & Fogelson 2010, eq. 9). u : (2, ny, nx) C-contiguous float64 or float32 [m/s];
+    out : (N, 2) float64, overwritten (0 for markers :func:`stencil` rejected). Parallel over
+    markers, accumulation in float64."""
+    n = out.shape[0]
+    ny = u.shape[1]
+    nx = u.shape[2]
+    for k in prange(n):
+        i0 = I[0, k]
+        j0 = I[1, k]
+        if i0 < 0:
+            out[k, 0] = 0.0
+            out[k, 1] = 0.0
+        elif support == 4 and i0 + 4 <= nx and j0 + 4 <= ny:
+            w0, w1, w2, w3 = W[0, k], W[1, k], W[2, k], W[3, k]
+            v0, v1, v2, v3 = W[4, k], W[5, k], W[6, k], W[7, k]
+            p = j0 * nx + i0
+            out[k, 0] = _dot4x4(u, p, nx, w0, w1, w2, w3, v0, v1, v2, v3)
+            out[k, 1] = _dot4x4(u, p + ny * nx, nx, w0, w1, w2, w3, v0, v1, v2, v3)
+        else:
+            _gather_general(k, W, I, u, support, nx, ny, out)
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def advance_markers(X, U, dt, Lx, out):
+    """Explicit marker update out = X + dt U with x wrapped into [0, Lx) (Crowl & Fogelson 2010,
+    section 2.3: X^{n+1} = X^n + dt U). X, U, out : (N, 2) float64 [m], [m/s], [m]; out may be X.
+    """
+    for k in prange(X.shape[0]):
+        x = X[k, 0] + dt * U[k, 0]
+        r = x - Lx * math.floor(x / Lx)
+        if r >= Lx:
+            r -= Lx
+        if r < 0.0:
+            r += Lx
+        out[k, 0] = r
+        out[k, 1] = X[k, 1] + dt * U[k, 1]
+
+
+# ---------------------------------------------------------------------------
+# one-call forms (stencil + operator)
+# ---------------------------------------------------------------------------
+
+
+def stencil_buffers(n: int, support: int):
+    """Fresh (W, I, band) arrays for :func:`stencil` of n markers: (2 support, n) float64,
+    (2, n) int64, (n,) int64."""
+    return (np.empty((2 * support, n)), np.empty((2, n), dtype=np.int64),
+            np.empty(n, dtype=np.int64))
+
+
 def spread(X, F, out, h, x0, y0, kid, support, periodic_y):
     """Scatter-add the force density of Lagrangian forces into ``out``.
 
-    ``out[c, j, i] += F[k, c] * phi(rx) * phi(ry) / h**2`` (Crowl & Fogelson
-    2010, eq. 8, discretised with the delta of eq. 10 or another registered
-    kernel).
+    ``out[c, j, i] += F[k, c] * phi(rx) * phi(ry) / h**2`` (Crowl & Fogelson 2010, eq. 8,
+    discretised with the delta of eq. 10 or another registered kernel).
 
-    Parameters
-    ----------
-    X : (N, 2) float64, marker positions [m].
-    F : (N, 2) float64, marker forces [N/m] (force per unit depth).
-    out : (2, ny, nx) float64 or float32, force density [N/m^3]; added to.
-    h : grid spacing [m]; x0, y0 : position of node (0, 0) [m].
-    kid, support : kernel id and stencil width (``ibframe.delta.DeltaKernel``).
-    periodic_y : bool.  If false every marker's stencil rows must lie in
-        [0, ny) (see ``support_rows_ok``); rows outside are skipped.
-
-    Race-free parallelisation by colouring of row bands (module docstring);
-    the result is bitwise independent of the number of threads.
+    X : (N, 2) float64 marker positions [m]; F : (N, 2) float64 forces [N/m] (per unit depth);
+    out : (2, ny, nx) C-contiguous float64 or float32 force density [N/m^3], added to;
+    h : spacing [m]; x0, y0 : position of node (0, 0) [m]; kid, support : the kernel
+    (``ibframe.delta.DeltaKernel``); periodic_y : bool. Without periodic y a marker whose stencil
+    rows leave [0, ny) contributes nothing (the coupling rejects such markers first).
     """
-    n = X.shape[0]
-    ny = out.shape[1]
-    nx = out.shape[2]
-    _check_args(kid, support, ny, nx)
-    if n == 0:
-        return
-    inv_h2 = 1.0 / (h * h)
-
-    nb, bh = band_layout(ny, support, periodic_y)
-
-    # --- first stencil row of every marker, and a stable counting sort of
-    # the markers by the band holding that row (serial, O(N))
-    j0 = np.empty(n, dtype=np.int64)
-    band = np.empty(n, dtype=np.int64)
-    counts = np.empty(nb + 1, dtype=np.int64)
-    for b in range(nb + 1):
-        counts[b] = 0
-    for k in prange(n):  # independent per marker
-        fj = _first((X[k, 1] - y0) / h, support)
-        if periodic_y:
-            fj = _wrap(fj, ny)
-        j0[k] = fj
-        b = fj // bh  # clamp: rows < 0 / >= ny only occur for invalid markers
-        if b < 0:
-            b = 0
-        elif b >= nb:
-            b = nb - 1
-        band[k] = b
-    for k in range(n):
-        counts[band[k] + 1] += 1
-    for b in range(nb):
-        counts[b + 1] += counts[b]
-    order = np.empty(n, dtype=np.int64)
-    fill = np.empty(nb, dtype=np.int64)
-    for b in range(nb):
-        fill[b] = counts[b]
-    for k in range(n):
-        b = band[k]
-        order[fill[b]] = k
-        fill[b] += 1
-    wx = np.empty((n, support), dtype=np.float64)  # per-marker weight scratch
-    wy = np.empty((n, support), dtype=np.float64)
-
-    # Static prange scheduling hands each thread a contiguous block of
-    # iterations.  Iteration t runs band slot (t * stride) mod nbc, with a
-    # golden-ratio stride coprime to nbc, so every contiguous block of
-    # iterations covers bands spread over the whole height (balances clustered
-    # markers for any thread count).  The mapping only decides which thread
-    # runs a band, never the order in which a node receives contributions.
-    for colour in range(2):
-        nbc = (nb - colour + 1) // 2  # bands of this colour (nb == 1: one, serial)
-        stride = _coprime_stride(nbc)
-        for t in prange(nbc):
-            b = 2 * ((t * stride) % nbc) + colour
-            for p in range(counts[b], counts[b + 1]):
-                _scatter_marker(order[p], X, F, out, j0, wx, wy, h, x0, y0, inv_h2, kid, support,
-                                nx, ny, periodic_y)
+    ny, nx = out.shape[1], out.shape[2]
+    W, I, band = stencil_buffers(X.shape[0], support)
+    stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band)
+    if X.shape[0]:
+        spread_stencil(W, I, band, F, out, 1.0 / (h * h), support, periodic_y, True)
 
 
-# ---------------------------------------------------------------------------
-# interpolation
-# ---------------------------------------------------------------------------
-
-
-@njit(parallel=True, cache=True, fastmath=False)
 def interpolate(u, X, h, x0, y0, kid, support, periodic_y, out):
     """Gather grid velocity at the markers: ``out[k, c] = sum u[c,j,i] phi(rx) phi(ry)``.
 
-    Crowl & Fogelson 2010, eq. (9), discretised.  u : (2, ny, nx) float64 or
-    float32 [m/s]; X : (N, 2) float64 [m]; out : (N, 2) [m/s], overwritten.
-    Other arguments as in :func:`spread`.  ``prange`` over markers (each
-    marker writes only its own row of ``out``); accumulation in float64.
+    Crowl & Fogelson 2010, eq. (9), discretised. u : (2, ny, nx) C-contiguous float64 or float32
+    [m/s]; X : (N, 2) float64 [m]; out : (N, 2) float64 [m/s], overwritten. Other arguments as in
+    :func:`spread`.
     """
-    n = X.shape[0]
-    ny = u.shape[1]
-    nx = u.shape[2]
-    _check_args(kid, support, ny, nx)
-    wx = np.empty((n, support), dtype=np.float64)  # per-marker weights (row k
-    wy = np.empty((n, support), dtype=np.float64)  # written by marker k only)
-    for k in prange(n):
-        sx = (X[k, 0] - x0) / h
-        sy = (X[k, 1] - y0) / h
-        fi = _first(sx, support)
-        fj = _first(sy, support)
-        _fill_weights(kid, support, sx, fi, wx, k)
-        _fill_weights(kid, support, sy, fj, wy, k)
-        iw = _wrap(fi, nx)
-        j = fj - 1
-        if periodic_y:
-            j = _wrap(fj, ny) - 1
-        ux = 0.0
-        uy = 0.0
-        for b in range(support):
-            j += 1
-            if periodic_y:
-                if j == ny:
-                    j = 0
-            elif j < 0 or j >= ny:
-                continue  # memory safety only; the wrapper rejects such markers
-            wyb = wy[k, b]
-            rowx = 0.0
-            rowy = 0.0
-            i = iw
-            for a in range(support):
-                rowx += u[0, j, i] * wx[k, a]
-                rowy += u[1, j, i] * wx[k, a]
-                i += 1
-                if i == nx:
-                    i = 0
-            ux += rowx * wyb
-            uy += rowy * wyb
-        out[k, 0] = ux
-        out[k, 1] = uy
+    ny, nx = u.shape[1], u.shape[2]
+    W, I, band = stencil_buffers(X.shape[0], support)
+    stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band)
+    if X.shape[0]:
+        interpolate_stencil(W, I, u, support, out)
 
 
 # ---------------------------------------------------------------------------

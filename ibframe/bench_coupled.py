@@ -2,7 +2,9 @@
 
 350 x 700 lattice (50 x 100 um channel, h = 1/7 um), 140 red cells laid on a 10 x 14 lattice
 (the seed's Table I membranes, markers at h/2: ~38,600 markers), dt = 2e-8 s, the seed's IB
-scheme. Times the whole step and its parts on the same state.
+scheme. Times the whole step and its parts on the same state: membrane forces, the delta
+stencils (computed once per step, shared by spreading and interpolation), spreading,
+interpolation, and the fluid step (with the IB force; and without, for reference).
 """
 from __future__ import annotations
 
@@ -65,21 +67,24 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     k = max(5, steps // 2)
     F = st.forces(X, S.t)
     t_force = _timeit(lambda: st.forces(X, S.t), k)
-    f = C.spread(X, F)
-    t_spread = _timeit(lambda: C.spread(X, F), k)
+    sten = C.stencil(X)
+    t_stencil = _timeit(lambda: C.stencil(X), k)
+    f = C.spread(X, F, stencil=sten)
+    t_spread = _timeit(lambda: C.spread(X, F, stencil=sten), k)
     f = f.copy()
     t_fluid = _timeit(lambda: S.step(f, want_velocity=True), k)
-    t_interp = _timeit(lambda: C.interpolate(S.velocity(), X), k)
+    u = S.velocity()
+    t_interp = _timeit(lambda: C.interpolate(u, X, stencil=sten), k)
     t_fluid_only = _timeit(lambda: S.step(None, want_velocity=False), k)
-    ib = t_force + t_spread + t_interp
+    ib = t_force + t_stencil + t_spread + t_interp
     g = S.ib_grid
     return {"case": "coupled", "solver": solver, "grid": [g.nx, g.ny - 2 * g.pad],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
             "threads": int(numba.get_num_threads()), "steps": steps,
             "seconds_per_step": total,
             "split_seconds": {"fluid_step_with_force": t_fluid, "forces": t_force,
-                              "spread": t_spread, "interpolate": t_interp,
-                              "fluid_step_without_ib": t_fluid_only},
+                              "stencil": t_stencil, "spread": t_spread,
+                              "interpolate": t_interp, "fluid_step_without_ib": t_fluid_only},
             "fluid_fraction": t_fluid / total,
             "ib_seconds": ib, "ib_over_fluid_step": ib / t_fluid,
             "target_ib_over_fluid_step": 0.5, "warnings": sim.warnings}

@@ -20,6 +20,19 @@ from .errors import SimulationError
 from .grid import IBGrid
 
 
+class Stencil:
+    """The delta stencils of one set of marker positions (weights, first indices, row bands), from
+    :meth:`IBCoupling.stencil`; reused by every spread and interpolation at those positions (the
+    seed's scheme spreads and interpolates at the same X^n). Arrays as in
+    :func:`ibframe._kernels.stencil`: W (2 support, N), I (2, N), band (N,)."""
+
+    __slots__ = ("W", "I", "band", "n")
+
+    def __init__(self, n: int, support: int):
+        self.W, self.I, self.band = _kernels.stencil_buffers(n, support)
+        self.n = n
+
+
 class IBCoupling:
     """Spreading and interpolation on one :class:`IBGrid` with one delta kernel.
 
@@ -35,56 +48,84 @@ class IBCoupling:
         self.delta = get_delta(delta) if isinstance(delta, str) else delta
         self.dtype = np.dtype(dtype)
         self._force = grid.zeros(2, self.dtype)
+        self._stencils: dict = {}
+
+    def stencil(self, X: np.ndarray, slot: int = 0) -> Stencil:
+        """Stencils of the markers X (N, 2) [m], checked: raises SimulationError naming the first
+        marker that is non-finite or whose stencil leaves the channel (walls). The result lives in
+        buffer ``slot`` (0 or 1, reused across calls: a scheme that needs two sets of positions
+        at once uses both)."""
+        if X.ndim != 2 or X.shape[1] != 2:
+            raise ValueError(f"marker positions must have shape (N, 2), got {X.shape}")
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        st = self._stencils.get(slot)
+        if st is None or st.n != X.shape[0]:
+            st = self._stencils[slot] = Stencil(X.shape[0], self.delta.support)
+        g = self.grid
+        bad = _kernels.stencil(X, g.h, g.x0, g.y0, self.delta.kid, self.delta.support,
+                               g.periodic_y, g.nx, g.ny, st.W, st.I, st.band)
+        if bad >= 0:
+            self._raise_bad_marker(X, bad)
+        return st
+
+    def _raise_bad_marker(self, X: np.ndarray, k: int) -> None:
+        if not np.all(np.isfinite(X[k])):
+            raise SimulationError(f"marker {k}: non-finite position {X[k].tolist()}", marker=k)
+        lo, hi = self.grid.y_range
+        raise SimulationError(f"marker {k}: y = {X[k, 1]:.6g} m is outside the channel "
+                              f"[{lo:.6g}, {hi:.6g}] m", marker=k)
 
     def check_markers(self, X: np.ndarray) -> None:
         """Raise SimulationError if a marker is non-finite or its stencil leaves the grid."""
-        if X.ndim != 2 or X.shape[1] != 2:
-            raise ValueError(f"marker positions must have shape (N, 2), got {X.shape}")
-        if X.size == 0:
-            return
-        if not np.all(np.isfinite(X)):
-            k = int(np.flatnonzero(~np.all(np.isfinite(X), axis=1))[0])
-            raise SimulationError(f"marker {k}: non-finite position {X[k].tolist()}", marker=k)
-        g = self.grid
-        if not g.periodic_y and not _kernels.support_rows_ok(X, g.h, g.y0, g.ny, self.delta.support):
-            lo, hi = g.y_range
-            ys = X[:, 1]
-            k = int(np.argmax(np.maximum(lo - ys, ys - hi)))
-            raise SimulationError(f"marker {k}: y = {ys[k]:.6g} m is outside the channel "
-                                  f"[{lo:.6g}, {hi:.6g}] m", marker=k)
+        self.stencil(X)
+
+    def advance(self, X: np.ndarray, U: np.ndarray, dt: float,
+                out: "np.ndarray | None" = None) -> np.ndarray:
+        """Marker positions X + dt U (N, 2) [m], x wrapped into the periodic box (one pass)."""
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        out = np.empty_like(X) if out is None else out
+        _kernels.advance_markers(X, np.ascontiguousarray(U, dtype=np.float64), float(dt),
+                                 self.grid.period_x, out)
+        return out
 
     def spread(self, X: np.ndarray, F: np.ndarray, out: "np.ndarray | None" = None,
-               check: bool = True) -> np.ndarray:
+               stencil: "Stencil | None" = None) -> np.ndarray:
         """Eulerian force density of marker forces.
 
         X : (N, 2) marker positions [m]; F : (N, 2) marker forces [N/m] (force per unit depth).
-        out : (2, ny, nx) buffer to fill (default: an internal buffer, overwritten).
+        out : (2, ny, nx) C-contiguous buffer to fill (default: an internal buffer, overwritten).
+        stencil : the stencils of X (:meth:`stencil`), computed (and checked) here if omitted.
         Returns the (2, ny, nx) force density [N/m^3].
         """
-        if check:
-            self.check_markers(X)
+        st = self.stencil(X) if stencil is None else stencil
         out = self._force if out is None else out
-        out.fill(0.0)
-        g = self.grid
-        X = np.ascontiguousarray(X, dtype=np.float64)
+        if not out.flags.c_contiguous or out.shape != (2,) + self.grid.shape:
+            raise ValueError(f"out must be a C-contiguous array of shape {(2,) + self.grid.shape}")
         F = np.ascontiguousarray(F, dtype=np.float64)
-        _kernels.spread(X, F, out, g.h, g.x0, g.y0, self.delta.kid, self.delta.support,
-                        g.periodic_y)
+        if F.shape != (st.n, 2):
+            raise ValueError(f"forces must have shape ({st.n}, 2), got {F.shape}")
+        g = self.grid
+        if st.n == 0:
+            out.fill(0.0)
+        else:
+            _kernels.spread_stencil(st.W, st.I, st.band, F, out, 1.0 / (g.h * g.h),
+                                    self.delta.support, g.periodic_y, False)
         return out
 
     def interpolate(self, u: np.ndarray, X: np.ndarray, out: "np.ndarray | None" = None,
-                    check: bool = True) -> np.ndarray:
+                    stencil: "Stencil | None" = None) -> np.ndarray:
         """Velocity at the markers.
 
         u : (2, ny, nx) velocity on the IB grid [m/s] (ghost rows filled by the solver).
-        X : (N, 2) marker positions [m]. Returns (N, 2) [m/s].
+        X : (N, 2) marker positions [m]; stencil : their stencils (:meth:`stencil`), computed
+        and checked here if omitted. Returns (N, 2) [m/s].
         """
-        if check:
-            self.check_markers(X)
-        X = np.ascontiguousarray(X, dtype=np.float64)
+        st = self.stencil(X) if stencil is None else stencil
+        u = np.ascontiguousarray(u)
+        if u.shape != (2,) + self.grid.shape:
+            raise ValueError(f"u must have shape {(2,) + self.grid.shape}, got {u.shape}")
         if out is None:
-            out = np.empty((X.shape[0], 2), dtype=np.float64)
-        g = self.grid
-        _kernels.interpolate(u, X, g.h, g.x0, g.y0, self.delta.kid, self.delta.support,
-                             g.periodic_y, out)
+            out = np.empty((st.n, 2), dtype=np.float64)
+        if st.n:
+            _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out)
         return out

@@ -1,7 +1,6 @@
 """IB time schemes, written once over the FluidSolver / IBCoupling / StructureSet interfaces."""
 from __future__ import annotations
 
-import numpy as np
 
 _SCHEMES: dict[str, type] = {}
 
@@ -29,6 +28,8 @@ class SeedScheme:
                                             LBM the Guo-corrected v = u + F dt / (2 rho))
     5. X^{n+1} = X^n + dt U                (x wrapped into the periodic box)
 
+    Steps 2 and 4 act at the same positions, so the delta stencils are computed once.
+
     Without structures it is just the fluid step.
     """
 
@@ -37,14 +38,13 @@ class SeedScheme:
             solver.step(None, want_velocity=False)
             return
         X = structures.X
+        st = coupling.stencil(X)          # checked: names a marker that left the channel
         F = structures.forces(X, solver.t)
-        f = coupling.spread(X, F)
+        f = coupling.spread(X, F, stencil=st)
         solver.step(f, want_velocity=True)
-        U = coupling.interpolate(solver.velocity(), X, check=False)
+        U = coupling.interpolate(solver.velocity(), X, stencil=st)
         structures.U = U
-        Xn = X + solver.dt * U
-        Xn[:, 0] = np.mod(Xn[:, 0], coupling.grid.period_x)
-        structures.X = Xn
+        structures.X = coupling.advance(X, U, solver.dt)
 
 
 @register_scheme("midpoint")
@@ -66,18 +66,16 @@ class MidpointScheme:
             solver.step(None, want_velocity=False)
             return
         dt = solver.dt
-        Lx = coupling.grid.period_x
         X = structures.X
         un = solver.current_velocity().copy()
-        Xh = X + 0.5 * dt * coupling.interpolate(un, X)
-        Xh[:, 0] = np.mod(Xh[:, 0], Lx)
+        Xh = coupling.advance(X, coupling.interpolate(un, X, stencil=coupling.stencil(X, slot=0)),
+                              0.5 * dt)
+        st = coupling.stencil(Xh, slot=1)
         F = structures.forces(Xh, solver.t + 0.5 * dt)
-        f = coupling.spread(Xh, F)
+        f = coupling.spread(Xh, F, stencil=st)
         solver.step(f, want_velocity=False)
         un += solver.current_velocity()
         un *= 0.5
-        U = coupling.interpolate(un, Xh, check=False)
+        U = coupling.interpolate(un, Xh, stencil=st)
         structures.U = U
-        Xn = X + dt * U
-        Xn[:, 0] = np.mod(Xn[:, 0], Lx)
-        structures.X = Xn
+        structures.X = coupling.advance(X, U, dt)

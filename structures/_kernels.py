@@ -25,66 +25,117 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(inline="always", cache=True)
-def _tension(law, lam, c1, c2):
-    l2 = lam * lam
-    if law == 0:
-        return (l2 - 1.0) * (c1 + c2 * l2 * (l2 + 1.0))
-    return c1 * (l2 - 1.0)
+_JIT = dict(cache=True, error_model="numpy")   # no zero-division checks: they stop vectorising
+
+# Taylor coefficients of atan(v) = sum_n (-1)^n v^(2n+1) / (2n+1), |v| <= tan(pi/16)
+_A0, _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10, _A11 = (
+    (-1.0) ** n / (2 * n + 1) for n in range(12))
+_HALF_PI = 0.5 * math.pi
 
 
-@nb.njit(inline="always", cache=True)
-def _edge(X, a, b, Lx):
-    dx = X[b, 0] - X[a, 0]
-    dx -= Lx * math.floor(dx / Lx + 0.5)
-    return dx, X[b, 1] - X[a, 1]
+@nb.njit(inline="always", **_JIT)
+def _atan2(y, x):
+    """atan2(y, x) in (-pi, pi] without a libm call (so that loops over markers vectorise).
 
-
-@nb.njit(inline="always", cache=True)
-def _turn(ax, ay, bx, by):
-    return math.atan2(ax * by - ay * bx, ax * bx + ay * by)
-
-
-@nb.njit(parallel=True, cache=True)
-def membrane_forces(X, nxt, prv, L0, theta0, ell, law, c1, c2, EB, Lx, out):
-    """out[k] = -dE/dX_k (N/m per depth) for all markers.
-
-    Two race-free passes under prange: (1) per edge k -> nxt[k] its vector, length and tension,
-    and per vertex its bending moment m_k = EB/ell_k (theta_k - theta0_k) (one atan2 each);
-    (2) per marker, the gather
-        F_k = T_k t_k - T_prv t_prv - [m_prv pa - m_k (pa + pb) + m_nxt pb],
-    with pa = perp(a)/|a|^2, pb = perp(b)/|b|^2, a = X_k - X_prv, b = X_nxt - X_k (minimum image).
+    theta = 2 atan(t), t = tan(theta/2) = y / (r + x) = (r - x) / y (the form without
+    cancellation); |t| > 1 folds by atan(t) = sign(t) pi/2 - atan(1/t); two half-angle steps
+    atan(u) = 2 atan(u / (1 + sqrt(1 + u^2))) bring |v| below tan(pi/16) = 0.199, where 12 terms
+    of the Taylor series leave < 1e-19. Measured against numpy.arctan2: <= 5 ulp
+    (tests/test_membrane.py). atan2(0, 0) = 0.
     """
-    n = X.shape[0]
-    bx = np.empty(n)
-    by = np.empty(n)
-    il2 = np.empty(n)
-    tn = np.empty(n)
-    for k in nb.prange(n):
-        dx, dy = _edge(X, k, nxt[k], Lx)
-        l2 = dx * dx + dy * dy
-        lb = math.sqrt(l2)
-        bx[k] = dx
-        by[k] = dy
-        il2[k] = 1.0 / l2
-        tn[k] = _tension(law[k], lb / L0[k], c1[k], c2[k]) / lb   # T / |b|
-    m = np.empty(n)
-    for k in nb.prange(n):
-        p = prv[k]
-        m[k] = EB[k] / ell[k] * (_turn(bx[p], by[p], bx[k], by[k]) - theta0[k])
-    for k in nb.prange(n):
-        p = prv[k]
-        q = nxt[k]
-        ax, ay = bx[p], by[p]
-        cx, cy = bx[k], by[k]
-        fx = tn[k] * cx - tn[p] * ax
-        fy = tn[k] * cy - tn[p] * ay
-        ia, ib = il2[p], il2[k]
-        # perp(v) = (-vy, vx)
-        gx = m[p] * (-ay * ia) - m[k] * (-ay * ia - cy * ib) + m[q] * (-cy * ib)
-        gy = m[p] * (ax * ia) - m[k] * (ax * ia + cx * ib) + m[q] * (cx * ib)
-        out[k, 0] = fx - gx
-        out[k, 1] = fy - gy
+    r = math.sqrt(x * x + y * y)
+    t = y / (r + x) if x >= 0.0 else (r - x) / y
+    t = t if r > 0.0 else 0.0
+    big = abs(t) > 1.0
+    u = (-1.0 / t) if big else t
+    base = math.copysign(_HALF_PI, t) if big else 0.0
+    w = u / (1.0 + math.sqrt(1.0 + u * u))
+    v = w / (1.0 + math.sqrt(1.0 + w * w))
+    z = v * v
+    p = (((((((((((_A11 * z + _A10) * z + _A9) * z + _A8) * z + _A7) * z + _A6) * z + _A5) * z
+              + _A4) * z + _A3) * z + _A2) * z + _A1) * z + _A0)
+    return 2.0 * (base + 4.0 * v * p)
+
+
+@nb.njit(inline="always", **_JIT)
+def _edge_terms(xa, ya, xb, yb, L0, law, c1, c2, Lx):
+    """Edge a -> b (minimum image in x): (dx, dy, 1/|d|^2, T(lambda)/|d|), T the tension law
+    (Skalak, seed eq. 12, when law == 0; Hooke, section 3.2, is the same formula with K = 0)."""
+    dx = xb - xa
+    dx -= Lx * math.floor(dx / Lx + 0.5)
+    dy = yb - ya
+    l2 = dx * dx + dy * dy
+    lb = math.sqrt(l2)
+    lam2 = l2 / (L0 * L0)
+    K = c2 if law == 0 else 0.0
+    T = (lam2 - 1.0) * (c1 + K * lam2 * (lam2 + 1.0))
+    return dx, dy, 1.0 / l2, T / lb
+
+
+@nb.njit(inline="always", **_JIT)
+def _turn(ax, ay, bx, by):
+    """Signed turning angle from edge a to edge b."""
+    return _atan2(ax * by - ay * bx, ax * bx + ay * by)
+
+
+@nb.njit(inline="always", **_JIT)
+def _vertex_force(ax, ay, cx, cy, tp, tk, ia, ib, mp, mk, mq):
+    """Force on the vertex between edge a (incoming) and edge c (outgoing); perp(v) = (-vy, vx)."""
+    fx = tk * cx - tp * ax
+    fy = tk * cy - tp * ay
+    gx = mp * (-ay * ia) - mk * (-ay * ia - cy * ib) + mq * (-cy * ib)
+    gy = mp * (ax * ia) - mk * (ax * ia + cx * ib) + mq * (cx * ib)
+    return fx - gx, fy - gy
+
+
+@nb.njit(parallel=True, **_JIT)
+def membrane_forces(X, offsets, L0, theta0, ell, law, c1, c2, EB, Lx, out, work):
+    """out[k] = -dE/dX_k (N/m per depth) for all markers (energy: module docstring).
+
+    X : (N, 2) [m]; offsets : (n_cells + 1,) int64, cell c's ring is markers
+    offsets[c] .. offsets[c+1]-1 in order (so nxt[k] = k + 1 and prv[k] = k - 1 within a ring);
+    per-marker L0, theta0, ell, law, c1, c2, EB as in the module docstring; Lx [m] the period in
+    x; out : (N, 2) [N/m], overwritten; work : (5, N) float64 scratch.
+
+    Parallel over cells, three passes per cell (no races: a cell writes only its own entries):
+    (1) per edge k -> k+1 its vector b_k, 1/|b_k|^2 and T_k/|b_k|; (2) per vertex the bending
+    moment m_k = EB/ell_k (theta_k - theta0_k), theta_k the turning angle from b_{k-1} to b_k;
+    (3) per marker the gather
+        F_k = T_k t_k - T_{k-1} t_{k-1} - [m_{k-1} pa - m_k (pa + pb) + m_{k+1} pb],
+    pa = perp(b_{k-1})/|b_{k-1}|^2, pb = perp(b_k)/|b_k|^2. Loops over a ring's interior have
+    unit stride (the ring's wrap-around is done apart), so LLVM vectorises them.
+    """
+    bx = work[0]
+    by = work[1]
+    il2 = work[2]
+    tn = work[3]
+    m = work[4]
+    for c in nb.prange(offsets.shape[0] - 1):
+        s = offsets[c]
+        e = offsets[c + 1]
+        if e - s < 3:
+            for k in range(s, e):
+                out[k, 0] = 0.0
+                out[k, 1] = 0.0
+            continue
+        for k in range(s, e - 1):
+            bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[k + 1, 0], X[k + 1, 1],
+                                                      L0[k], law[k], c1[k], c2[k], Lx)
+        k = e - 1
+        bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[s, 0], X[s, 1], L0[k],
+                                                  law[k], c1[k], c2[k], Lx)
+        m[s] = EB[s] / ell[s] * (_turn(bx[e - 1], by[e - 1], bx[s], by[s]) - theta0[s])
+        for k in range(s + 1, e):
+            m[k] = EB[k] / ell[k] * (_turn(bx[k - 1], by[k - 1], bx[k], by[k]) - theta0[k])
+        out[s, 0], out[s, 1] = _vertex_force(bx[e - 1], by[e - 1], bx[s], by[s], tn[e - 1],
+                                             tn[s], il2[e - 1], il2[s], m[e - 1], m[s], m[s + 1])
+        for k in range(s + 1, e - 1):
+            out[k, 0], out[k, 1] = _vertex_force(bx[k - 1], by[k - 1], bx[k], by[k], tn[k - 1],
+                                                 tn[k], il2[k - 1], il2[k], m[k - 1], m[k],
+                                                 m[k + 1])
+        k = e - 1
+        out[k, 0], out[k, 1] = _vertex_force(bx[k - 1], by[k - 1], bx[k], by[k], tn[k - 1], tn[k],
+                                             il2[k - 1], il2[k], m[k - 1], m[k], m[s])
 
 
 def _min_image(d, Lx):

@@ -110,10 +110,11 @@ class MembraneSet:
         self.nxt, self.prv = cat(nxt, np.int64), cat(prv, np.int64)
         self.L0, self.theta0, self.ell = cat(L0), cat(th0), cat(ell)
         self.law, self.c1, self.c2, self.EB = cat(law, np.int64), cat(c1), cat(c2), cat(EB)
-        self.offsets = np.array(offs)
+        self.offsets = np.array(offs, dtype=np.int64)
         self._X0 = np.concatenate(X0) if X0 else np.zeros((0, 2))
         self._X0[:, 0] = np.mod(self._X0[:, 0], self.Lx)
         self._F = np.zeros_like(self._X0)
+        self._work = np.empty((5, len(self._X0)))
 
     @property
     def n_markers(self) -> int:
@@ -131,7 +132,9 @@ class MembraneSet:
 
     def forces(self, X: np.ndarray, t: float = 0.0) -> np.ndarray:
         """(N, 2) marker forces [N/m] = -dE/dX (numba kernel)."""
-        _kernels.membrane_forces(np.ascontiguousarray(X), *self._args(), self._F)
+        _kernels.membrane_forces(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
+                                 self.L0, self.theta0, self.ell, self.law, self.c1, self.c2,
+                                 self.EB, self.Lx, self._F, self._work)
         return self._F
 
     def energy(self, X: np.ndarray) -> float:

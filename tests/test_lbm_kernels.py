@@ -37,6 +37,10 @@ def padded(fs, dtype=np.float64):
     return f
 
 
+FS = 0.25   # force scale passed to the kernels
+VS = 4.0    # velocity scale
+
+
 def aa_step(f, parity, force, has_force, wp, wm, walls, ub, ut, nx, goff, write_macro=1,
             gx=GX, gy=GY):
     dt = f.dtype
@@ -47,10 +51,12 @@ def aa_step(f, parity, force, has_force, wp, wm, walls, ub, ut, nx, goff, write_
     else:
         rho = np.full((1, 1), np.nan, dt)
         vel = np.full((2, 1, 1), np.nan, dt)
-    fl = force if has_force else np.full((2, 1, 1), np.nan, dt)   # dummy: must not be read
+    # the force goes in scaled by 1/FS and the kernel multiplies by FS; the velocity comes out
+    # times VS (the unit conversions the solver folds into the kernels; powers of 2: exact)
+    fl = (force / FS).astype(dt) if has_force else np.full((2, 1, 1), np.nan, dt)  # dummy
     kern = K.aa_even if parity == 0 else K.aa_odd
-    kern(f, fl, has_force, gx, gy, wp, wm, walls, ub, ut, rho, vel, write_macro, nx, goff)
-    return parity ^ 1, rho, vel
+    kern(f, fl, has_force, gx, gy, wp, wm, walls, ub, ut, rho, vel, write_macro, nx, goff, FS, VS)
+    return parity ^ 1, rho, vel / VS
 
 
 def test_lattice_constants():
@@ -127,8 +133,9 @@ def test_aa_matches_reference(walls, collision, forcing, shape):
         # moments() of the current state
         m_rho = np.empty((ny, nx))
         m_vel = np.zeros((2, ny + 2 * goff, nx))
-        K.moments(f, parity, walls, ub, ut, force if has_force else np.zeros((2, 1, 1)),
-                  has_force, GX, GY, m_rho, m_vel, nx, goff)
+        K.moments(f, parity, walls, ub, ut, force / FS if has_force else np.zeros((2, 1, 1)),
+                  has_force, GX, GY, m_rho, m_vel, nx, goff, FS, VS)
+        m_vel /= VS
         c_rho, c_v = K.reference_moments(ref, GX, GY, force, goff)
         assert np.max(np.abs(m_rho - c_rho)) <= 1e-12
         assert np.max(np.abs(m_vel[:, goff:goff + ny] - c_v)) <= 1e-12

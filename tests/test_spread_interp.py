@@ -326,35 +326,132 @@ def test_stencil_weight_fast_paths(kernel):
     S = kernel.support
     s_all = np.concatenate([np.linspace(-4.0, 4.0, 3201),  # includes integers, halves
                             np.random.default_rng(12_000).uniform(-50, 50, 2000)])
-    w = np.empty((1, S))
+    w = np.empty((S, 1))
     for s in s_all:
         first = int(K.stencil_first(s, S))
-        K._fill_weights(kernel.kid, S, float(s), first, w, 0)
+        K._fill_weights(kernel.kid, S, float(s), float(first), w, 0, 0)
         ref = kernel.phi(s - (first + np.arange(S)))
-        np.testing.assert_allclose(w[0], ref, rtol=0, atol=4e-16)
+        np.testing.assert_allclose(w[:, 0], ref, rtol=0, atol=4e-16)
 
 
 @pytest.mark.parametrize("periodic_y", PERIODIC, ids=PER_IDS)
-def test_band_colouring_is_race_free(periodic_y):
-    """Structural check of the colouring: for every grid height and support,
-    the rows that bands of one colour may write are pairwise disjoint."""
+def test_band_blocks_are_race_free(periodic_y):
+    """Structural check of the parallel spread (ibframe._kernels.spread_stencil): for every grid
+    height, support and random marker loads, the rows that different blocks may write in one
+    phase are disjoint, and every row is cleared exactly once, before anyone writes it."""
+    rng = np.random.default_rng(13_000)
     for support in (1, 2, 3, 4, 5, 6, 8):
         for ny in range(1, 130):
             nb, bh = K.band_layout(ny, support, periodic_y)
             assert nb >= 1 and bh >= 1
-            if nb == 1:
-                continue
-            assert bh >= support
-            if periodic_y:
-                assert nb % 2 == 0
-            starts = [b * bh for b in range(nb)]
-            ends = starts[1:] + [ny]
-            assert all(e - s >= support for s, e in zip(starts, ends))
-            for colour in (0, 1):
-                written = np.zeros(ny, dtype=int)
-                for b in range(colour, nb, 2):
-                    # first rows in [starts[b], ends[b]) write up to support-1 rows further
-                    rows = np.arange(starts[b], ends[b] - 1 + support)
-                    rows = rows % ny if periodic_y else rows[rows < ny]
-                    written[np.unique(rows)] += 1
-                assert written.max() <= 1, (ny, support, colour)
+            if nb > 1:
+                assert bh >= support
+                assert ny - (nb - 1) * bh >= support
+            nblk = min(K._MAX_BLOCKS, nb // 2) if nb >= 4 else 1
+            load = rng.integers(0, 50, nb) * (rng.random(nb) < 0.7)
+            bounds = K._band_blocks(load, nb, nblk)
+            assert bounds[0] == 0 and bounds[-1] == nb
+            if nblk > 1:
+                assert np.all(np.diff(bounds) >= 2), (ny, support, bounds)
+
+            def end(b):
+                return ny if b >= nb - 1 else (b + 1) * bh
+
+            def rows_of(b):      # rows band b's markers may write
+                r = np.arange(b * bh, end(b) - 1 + support)
+                return set((r % ny) if periodic_y else r[r < ny])
+
+            zeroed_p1 = []
+            for t in range(nblk):
+                z = set(range((bounds[t] + 1) * bh, end(bounds[t + 1])))
+                if periodic_y and bounds[t + 1] == nb:
+                    z |= set(range(0, end(0)))
+                zeroed_p1.append(z)
+            written_p1 = [set().union(*[rows_of(b) for b in range(bounds[t] + 1, bounds[t + 1])])
+                          for t in range(nblk)]
+            written_p2 = [rows_of(bounds[t]) for t in range(nblk)]
+            for t in range(nblk):
+                assert written_p1[t] <= zeroed_p1[t], (ny, support, t)
+                for u in range(t + 1, nblk):
+                    assert not (written_p1[t] & written_p1[u]), (ny, support, t, u)
+                    assert not (written_p2[t] & written_p2[u]), (ny, support, t, u)
+                    assert not (zeroed_p1[t] & zeroed_p1[u])
+            zero_p2 = set(range(0, end(0))) if not periodic_y else set()
+            allz = set().union(*zeroed_p1)
+            assert not (allz & zero_p2) and (allz | zero_p2) == set(range(ny)), (ny, support)
+            assert sum(len(z) for z in zeroed_p1) + len(zero_p2) == ny
+
+
+@pytest.mark.parametrize("kernel", KERNELS, ids=IDS)
+def test_stencil_rejects_exactly_the_invalid_markers(kernel):
+    """The stencil pass flags non-finite markers and (walls) stencils leaving [0, ny), returns the
+    first one, and the spread / interpolation skip exactly those."""
+    ny, nx = 20, 24
+    rng = np.random.default_rng(14_000 + kernel.kid)
+    X = _markers(rng, kernel, 200, ny, nx, False)
+    bad = [17, 40, 41, 150]
+    X[17, 1] = Y0 - 3 * H
+    X[40, 0] = np.nan
+    X[41, 1] = np.inf
+    X[150, 1] = Y0 + (ny + 0.5) * H
+    W, I, band = K.stencil_buffers(len(X), kernel.support)
+    first = K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, False, nx, ny, W, I, band)
+    assert first == 17
+    assert sorted(np.flatnonzero(I[0] < 0)) == bad
+    good = np.setdiff1d(np.arange(len(X)), bad)
+    assert np.all([K.support_rows_ok(X[k:k + 1], H, Y0, ny, kernel.support) for k in good])
+    F = rng.normal(size=X.shape)
+    out = np.zeros((2, ny, nx))
+    K.spread_stencil(W, I, band, F, out, 1 / H ** 2, kernel.support, False, False)
+    ref = _spread(X[good], F[good], (2, ny, nx), kernel, False, fn=K.spread_reference)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    u = rng.normal(size=(2, ny, nx))
+    U = np.full(X.shape, np.nan)
+    K.interpolate_stencil(W, I, u, kernel.support, U)
+    assert np.all(U[bad] == 0.0)
+    np.testing.assert_allclose(U[good], _interp(u, X[good], kernel, False, fn=K.interpolate_reference),
+                               rtol=0, atol=1e-12 * np.max(np.abs(u)))
+    # periodic y: only the non-finite ones
+    first = K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, True, nx, ny, W, I, band)
+    assert first == 40 and sorted(np.flatnonzero(I[0] < 0)) == [40, 41]
+
+
+def test_spread_overwrites_and_is_bitwise_thread_independent():
+    """spread_stencil without accumulate clears the grid itself (fused, per band), and gives the
+    same bits for 1 and all threads (the blocks do not depend on the thread count)."""
+    kernel = DELTA_KERNELS["cosine4"]
+    ny, nx = 130, 70
+    rng = np.random.default_rng(15_000)
+    X = _markers(rng, kernel, 5000, ny, nx, False)
+    F = rng.normal(size=X.shape)
+    W, I, band = K.stencil_buffers(len(X), 4)
+    assert K.stencil(X, H, X0, Y0, 0, 4, False, nx, ny, W, I, band) == -1
+    ref = _spread(X, F, (2, ny, nx), kernel, False, fn=K.spread_reference)
+    old = numba.get_num_threads()
+    outs = []
+    try:
+        for nt in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+            numba.set_num_threads(nt)
+            out = rng.normal(size=(2, ny, nx))          # garbage: must be overwritten
+            K.spread_stencil(W, I, band, F, out, 1 / H ** 2, 4, False, False)
+            outs.append(out)
+    finally:
+        numba.set_num_threads(old)
+    np.testing.assert_allclose(outs[0], ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    for o in outs[1:]:
+        assert np.array_equal(o, outs[0])
+
+
+def test_advance_markers_matches_numpy():
+    rng = np.random.default_rng(16_000)
+    Lx = 3.7
+    X = rng.uniform(-0.5, Lx + 0.5, (1000, 2))
+    U = rng.normal(size=X.shape)
+    X[0] = [Lx - 1e-17, 0.0]
+    U[0] = 0.0
+    out = np.empty_like(X)
+    K.advance_markers(X, U, 0.3, Lx, out)
+    exp = X + 0.3 * U
+    exp[:, 0] = np.mod(exp[:, 0], Lx)
+    np.testing.assert_allclose(out, exp, rtol=0, atol=1e-15)
+    assert np.all((out[:, 0] >= 0) & (out[:, 0] < Lx))

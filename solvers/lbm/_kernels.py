@@ -41,12 +41,14 @@ same gather).
 Kernel signature (both aa kernels)::
 
     aa_even(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut,
-            rho, vel, write_macro, nx, goff)
+            rho, vel, write_macro, nx, goff, fs, vs)
     aa_odd (same)
 
     f           (9, ny, nxp) float64 or float32, modified in place
     force       (2, ny + 2 goff, nx) same dtype as f; read only if has_force (else a dummy
-                (2, 1, 1) array may be passed): F(j, x) = (gx, gy) + force[:, j + goff, x]
+                (2, 1, 1) array may be passed): F(j, x) = (gx, gy) + fs * force[:, j + goff, x]
+                (fs converts the caller's units to lattice units: the IB force density is
+                passed in N/m^3 and scaled here, not in a separate pass over the grid)
     has_force   int 0/1
     gx, gy      uniform body force density (lattice units)
     omega_p     1 / tau (even-moment relaxation rate); omega_m odd-moment rate (== omega_p: BGK)
@@ -54,14 +56,16 @@ Kernel signature (both aa kernels)::
                 with x-velocity ub, top with ut; 0: y periodic (ub, ut ignored)
     rho, vel    written only if write_macro: rho[j, x] (ny, nx) and vel[:, j + goff, x]
                 (2, ny + 2 goff, nx): the moments at the start of the step (the Guo velocity
-                used in the equilibrium); dummies (1, 1) / (2, 1, 1) may be passed otherwise
+                used in the equilibrium), the velocity times vs (e.g. h / dt: m/s); dummies
+                (1, 1) / (2, 1, 1) may be passed otherwise
     nx          logical width (x periodic with period nx), nx <= nxp
     goff        ghost-row offset of the force / vel arrays (2 with walls, 0 periodic)
 
 Other functions (numba unless noted):
     padded_nx(nx) -> int                          (python) row length to allocate
     to_standard(f, parity, walls, ub, ut, nx)     -> new (9, ny, nx) standard-layout copy
-    moments(f, parity, walls, ub, ut, force, has_force, gx, gy, rho_out, vel_out, nx, goff)
+    moments(f, parity, walls, ub, ut, force, has_force, gx, gy, rho_out, vel_out, nx, goff,
+            fs, vs)
     total_mass(f, nx) -> float                    sum of the populations (either parity)
     reference_step / reference_collide / reference_stream / reference_moments /
     reference_equilibrium                         (plain numpy, standard layout, float64)
@@ -206,17 +210,17 @@ def _gather(f, j, x, nx, ny, walls, cb, ct):
 
 
 @nb.njit(**_JIT)
-def _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
+def _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs, vs):
     """The odd AA step at one node, any position (x edges, wall rows).
 
     fxr, fyr: force rows (length >= nx, read at x); rr, vxr, vyr: output rows (written at x).
     """
     f0, f1, f2, f3, f4, f5, f6, f7, f8 = _gather(f, j, x, nx, ny, walls, cb, ct)
     r, vx, vy, g0, g1, g2, g3, g4, g5, g6, g7, g8 = _collide(
-        f0, f1, f2, f3, f4, f5, f6, f7, f8, gx + fxr[x], gy + fyr[x], wp, wm)
+        f0, f1, f2, f3, f4, f5, f6, f7, f8, gx + fs * fxr[x], gy + fs * fyr[x], wp, wm)
     rr[x] = r
-    vxr[x] = vx
-    vyr[x] = vy
+    vxr[x] = vs * vx
+    vyr[x] = vs * vy
     xw = x - 1 if x > 0 else nx - 1
     xe = x + 1 if x < nx - 1 else 0
     js = j - 1 if j > 0 else ny - 1
@@ -246,7 +250,7 @@ def _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr,
 # vectorises it; force and macro rows are always read / written -- a zero row and a per-thread
 # scratch row stand in when has_force / write_macro are 0, see _rows) -----------------------
 @nb.njit(inline="always", **_JIT)
-def _odd_interior(f, j, js, jn, x0, x1, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
+def _odd_interior(f, j, js, jn, x0, x1, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs, vs):
     """Odd AA step for x in [x0, x1) of a row whose neighbours js, jn are fluid rows and with
     1 <= x0, x1 <= nx - 1 (no wrap)."""
     for x in range(x0, x1):
@@ -260,10 +264,10 @@ def _odd_interior(f, j, js, jn, x0, x1, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
         f7 = f[3, jn, x]
         f8 = f[4, jn, x - 1]
         r, vx, vy, g0, g1, g2, g3, g4, g5, g6, g7, g8 = _collide(
-            f0, f1, f2, f3, f4, f5, f6, f7, f8, gx + fxr[x], gy + fyr[x], wp, wm)
+            f0, f1, f2, f3, f4, f5, f6, f7, f8, gx + fs * fxr[x], gy + fs * fyr[x], wp, wm)
         rr[x] = r
-        vxr[x] = vx
-        vyr[x] = vy
+        vxr[x] = vs * vx
+        vyr[x] = vs * vy
         f[0, j, x] = g0
         f[1, j, x + 1] = g1
         f[5, j, x - 1] = g5
@@ -276,21 +280,23 @@ def _odd_interior(f, j, js, jn, x0, x1, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
 
 
 @nb.njit(**_JIT)
-def _odd_row(f, j, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
+def _odd_row(f, j, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs, vs):
     """Odd AA step of lattice row j (wall rows and the x edges through _odd_node)."""
     if walls != 0 and (j == 0 or j == ny - 1):
         for x in range(nx):
-            _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr)
+            _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs,
+                      vs)
     else:
         js = j - 1 if j > 0 else ny - 1
         jn = j + 1 if j < ny - 1 else 0
-        _odd_interior(f, j, js, jn, 1, nx - 1, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr)
+        _odd_interior(f, j, js, jn, 1, nx - 1, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs, vs)
         for x in range(0, nx, max(nx - 1, 1)):      # the edge nodes x = 0 and x = nx - 1
-            _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr)
+            _odd_node(f, j, x, nx, ny, walls, cb, ct, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs,
+                      vs)
 
 
 @nb.njit(**_JIT)
-def _even_row(f, j, nx, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
+def _even_row(f, j, nx, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr, fs, vs):
     for x in range(nx):
         f0 = f[0, j, x]
         f1 = f[1, j, x]
@@ -302,10 +308,10 @@ def _even_row(f, j, nx, fxr, fyr, gx, gy, wp, wm, rr, vxr, vyr):
         f7 = f[7, j, x]
         f8 = f[8, j, x]
         r, vx, vy, g0, g1, g2, g3, g4, g5, g6, g7, g8 = _collide(
-            f0, f1, f2, f3, f4, f5, f6, f7, f8, gx + fxr[x], gy + fyr[x], wp, wm)
+            f0, f1, f2, f3, f4, f5, f6, f7, f8, gx + fs * fxr[x], gy + fs * fyr[x], wp, wm)
         rr[x] = r
-        vxr[x] = vx
-        vyr[x] = vy
+        vxr[x] = vs * vx
+        vyr[x] = vs * vy
         f[0, j, x] = g0
         f[5, j, x] = g1
         f[6, j, x] = g2
@@ -346,7 +352,7 @@ _NCHUNK = 64
 # --- public kernels ---------------------------------------------------------------------------
 @nb.njit(**_PJIT)
 def aa_even(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, vel,
-            write_macro, nx, goff):
+            write_macro, nx, goff, fs, vs):
     """AA even step (parity 0 -> 1): local collide, f*_i stored in slot opposite(i).
 
     Signature and conventions: see the module docstring (Crowl & Fogelson 2010, eq. 1-6, 11;
@@ -358,6 +364,8 @@ def aa_even(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, v
     gy_ = T(gy)
     wp = T(omega_p)
     wm = T(omega_m)
+    fs_ = T(fs)
+    vs_ = T(vs)
     ny = f.shape[1]
     zero = np.zeros((2, nx), dtype=f.dtype)
     nch = min(ny, _NCHUNK)
@@ -366,12 +374,12 @@ def aa_even(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, v
         for j in range(c * ny // nch, (c + 1) * ny // nch):
             fxr, fyr, rr, vxr, vyr = _rows(j, force, has_force, zero, rho, vel, write_macro,
                                            scratch, goff)
-            _even_row(f, j, nx, fxr, fyr, gx_, gy_, wp, wm, rr, vxr, vyr)
+            _even_row(f, j, nx, fxr, fyr, gx_, gy_, wp, wm, rr, vxr, vyr, fs_, vs_)
 
 
 @nb.njit(**_PJIT)
 def aa_odd(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, vel,
-           write_macro, nx, goff):
+           write_macro, nx, goff, fs, vs):
     """AA odd step (parity 1 -> 0): gather from neighbours (bounce-back + moving-wall term at
     solid neighbours), collide, scatter to neighbours. Afterwards f is in standard layout.
 
@@ -383,6 +391,8 @@ def aa_odd(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, ve
     gy_ = T(gy)
     wp = T(omega_p)
     wm = T(omega_m)
+    fs_ = T(fs)
+    vs_ = T(vs)
     cb = T(ub) / T(6.0)
     ct = T(ut) / T(6.0)
     ny = f.shape[1]
@@ -393,7 +403,8 @@ def aa_odd(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, ve
         for j in range(c * ny // nch, (c + 1) * ny // nch):
             fxr, fyr, rr, vxr, vyr = _rows(j, force, has_force, zero, rho, vel, write_macro,
                                            scratch, goff)
-            _odd_row(f, j, nx, ny, walls, cb, ct, fxr, fyr, gx_, gy_, wp, wm, rr, vxr, vyr)
+            _odd_row(f, j, nx, ny, walls, cb, ct, fxr, fyr, gx_, gy_, wp, wm, rr, vxr, vyr, fs_,
+                     vs_)
 
 
 # --- state access -------------------------------------------------------------------------------
@@ -431,14 +442,17 @@ def to_standard(f, parity, walls, ub, ut, nx):
 
 
 @nb.njit(**_PJIT)
-def moments(f, parity, walls, ub, ut, force, has_force, gx, gy, rho_out, vel_out, nx, goff):
+def moments(f, parity, walls, ub, ut, force, has_force, gx, gy, rho_out, vel_out, nx, goff,
+            fs, vs):
     """Density and Guo velocity v = (sum e_i f_i + F/2) / rho at the current time, any parity.
 
-    Writes rho_out[j, x] (ny, nx) and vel_out[:, j + goff, x] (2, ny + 2 goff, nx); force as in
-    the aa kernels (read only if has_force).
+    Writes rho_out[j, x] (ny, nx) and vs * v to vel_out[:, j + goff, x] (2, ny + 2 goff, nx);
+    force (times fs) as in the aa kernels (read only if has_force).
     """
     ny = f.shape[1]
     T = f.dtype.type
+    fs_ = T(fs)
+    vs_ = T(vs)
     cb = T(ub) / T(6.0)
     ct = T(ut) / T(6.0)
     gx_ = T(gx)
@@ -460,12 +474,12 @@ def moments(f, parity, walls, ub, ut, force, has_force, gx, gy, rho_out, vel_out
             Fx = gx_
             Fy = gy_
             if has_force != 0:
-                Fx += force[0, j + goff, x]
-                Fy += force[1, j + goff, x]
+                Fx += fs_ * force[0, j + goff, x]
+                Fy += fs_ * force[1, j + goff, x]
             r, vx, vy = _moments_only(f0, f1, f2, f3, f4, f5, f6, f7, f8, Fx, Fy)
             rho_out[j, x] = r
-            vel_out[0, j + goff, x] = vx
-            vel_out[1, j + goff, x] = vy
+            vel_out[0, j + goff, x] = vs_ * vx
+            vel_out[1, j + goff, x] = vs_ * vy
 
 
 @nb.njit(**_JIT)

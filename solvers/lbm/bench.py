@@ -82,8 +82,8 @@ class _Lattice:
         om = 1.0 / 0.8
         common = (1e-6, 0.0, om, om, 1, 0.0, 0.0)
         hf = 1 if with_force else 0
-        self.args_main = (force if hf else d2, hf) + common + (d1, d2, 0, n, goff)
-        self.args_coupled = (force, 1) + common + (rho, vel, 1, n, goff)
+        self.args_main = (force if hf else d2, hf) + common + (d1, d2, 0, n, goff, 1.0, 1.0)
+        self.args_coupled = (force, 1) + common + (rho, vel, 1, n, goff, 1.0, 1.0)
         self.parity = 0
 
     def run(self, steps, args):

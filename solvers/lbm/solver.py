@@ -145,10 +145,14 @@ class LBMSolver(FluidSolver):
                               y0=(0.5 - self.goff) * u.h, periodic_y=periodic, pad=self.goff)
         self._f = np.zeros((9, ny, _kernels.padded_nx(nx)), dtype=self.dtype)
         self._parity = 0
-        self._force_lat = np.zeros((2, ny + 2 * self.goff, nx), dtype=self.dtype)
-        self._vel_lat = np.zeros((2, ny + 2 * self.goff, nx), dtype=self.dtype)
+        # the IB force density [N/m^3] of the last step: the caller's array (the coupling's
+        # buffer, left untouched until the next step) or, after initialize / load_state, a copy
+        self._force_own = np.zeros((2, ny + 2 * self.goff, nx), dtype=self.dtype)
+        self._force = self._force_own
+        self._fs = 1.0 / u.force_density     # N/m^3 -> lattice units, applied in the kernels
+        self._vs = u.velocity                 # lattice -> m/s, applied in the kernels
         self._rho_lat = np.ones((ny, nx), dtype=self.dtype)
-        self._vel_phys = np.zeros((2, ny + 2 * self.goff, nx), dtype=np.float64)
+        self._vel_phys = np.zeros((2, ny + 2 * self.goff, nx), dtype=self.dtype)
         self._dummy2 = np.zeros((2, 1, 1), dtype=self.dtype)
         self._dummy1 = np.zeros((1, 1), dtype=self.dtype)
         self._has_force = 0
@@ -181,14 +185,18 @@ class LBMSolver(FluidSolver):
         return cls(cfg)
 
     # -- state -----------------------------------------------------------------------------
-    def _load_force(self, force) -> int:
+    def _load_force(self, force, copy: bool = False) -> int:
+        """Point the kernels at ``force`` (2, ny + 2 goff, nx) [N/m^3] (no copy unless asked or
+        the dtype differs: it is scaled to lattice units inside the kernels)."""
         if force is None:
             return 0
-        if force.shape != self._force_lat.shape:
-            raise ValueError(f"force must have shape {self._force_lat.shape} (the IB grid), "
+        if force.shape != self._force_own.shape:
+            raise ValueError(f"force must have shape {self._force_own.shape} (the IB grid), "
                              f"got {force.shape}")
-        np.multiply(force, 1.0 / self.config.units.force_density, out=self._force_lat,
-                    casting="unsafe")
+        if copy or force.dtype != self.dtype or not force.flags.c_contiguous:
+            self._force_own[...] = force
+            force = self._force_own
+        self._force = force
         return 1
 
     def initialize(self, velocity=None, force=None) -> None:
@@ -200,12 +208,12 @@ class LBMSolver(FluidSolver):
         cfg = self.config
         ny, nx = cfg.ny, cfg.nx
         g = self.goff
-        self._has_force = self._load_force(force)
+        self._has_force = self._load_force(force, copy=True)
         F = np.zeros((2, ny, nx))
         F[0] += self._g_lat[0]
         F[1] += self._g_lat[1]
         if self._has_force:
-            F += self._force_lat[:, g:g + ny, :]
+            F += self._force[:, g:g + ny, :] * self._fs
         u = np.zeros((2, ny, nx))
         if velocity is not None:
             u[...] = np.asarray(velocity) / cfg.units.velocity
@@ -220,40 +228,41 @@ class LBMSolver(FluidSolver):
         """One LBM step (fused stream-collide; AA pattern even/odd by step parity)."""
         has = self._load_force(force)
         self._has_force = has
-        fl = self._force_lat if has else self._dummy2
+        fl = self._force if has else self._dummy2
         wm = 1 if want_velocity else 0
         rho = self._rho_lat if wm else self._dummy1
-        vel = self._vel_lat if wm else self._dummy2
+        vel = self._vel_phys if wm else self._dummy2
         kern = _kernels.aa_even if self._parity == 0 else _kernels.aa_odd
         walls = 0 if self.config.walls.periodic_y else 1
         kern(self._f, fl, has, self._g_lat[0], self._g_lat[1], self.config.omega_plus,
              self.config.omega_minus, walls, self._ub, self._ut, rho, vel, wm, self.config.nx,
-             self.goff)
+             self.goff, self._fs, self._vs)
         self._parity ^= 1
         self._vel_time = self.t
         self.step_count += 1
         self.t = self.step_count * self.dt
         self._vel_valid = bool(wm)
         if wm:
-            np.multiply(self._vel_lat, self.config.units.velocity, out=self._vel_phys)
             w = self.config.walls
             fill_ghosts_odd(self._vel_phys, self.goff, w.bottom_velocity, w.top_velocity)
 
-    _STATE = ("_f", "_force_lat", "_vel_lat", "_rho_lat", "_vel_phys")
+    _STATE = ("_f", "_rho_lat", "_vel_phys")
     _SCALARS = ("_parity", "_has_force", "_vel_valid", "_vel_time", "t", "step_count")
 
     def state(self) -> dict:
         out = {k: getattr(self, k).copy() for k in self._STATE}
+        out["_force"] = self._force.copy()
         out.update({k: getattr(self, k) for k in self._SCALARS})
         return out
 
     def load_state(self, state: dict) -> None:
-        for k in self._STATE:
-            a = getattr(self, k)
+        for k in self._STATE + ("_force",):
+            a = self._force_own if k == "_force" else getattr(self, k)
             if a.shape != state[k].shape or a.dtype != state[k].dtype:
                 raise ValueError(f"checkpoint: {k} has shape {state[k].shape} {state[k].dtype}, "
                                  f"expected {a.shape} {a.dtype} (a different scene?)")
             a[...] = state[k]
+        self._force = self._force_own
         for k in self._SCALARS:
             setattr(self, k, type(getattr(self, k))(state[k]))
 
@@ -271,13 +280,13 @@ class LBMSolver(FluidSolver):
         """Guo velocity at the current time t (moments pass, corrected with the last force), on
         the IB grid with ghost rows filled [m/s]."""
         cfg = self.config
-        vel = np.zeros((2, cfg.ny + 2 * self.goff, cfg.nx), dtype=self.dtype)
+        out = np.zeros((2, cfg.ny + 2 * self.goff, cfg.nx), dtype=self.dtype)
         rho = np.empty((cfg.ny, cfg.nx), dtype=self.dtype)
-        fl = self._force_lat if self._has_force else self._dummy2
+        fl = self._force if self._has_force else self._dummy2
         walls = 0 if cfg.walls.periodic_y else 1
         _kernels.moments(self._f, self._parity, walls, self._ub, self._ut, fl, self._has_force,
-                         self._g_lat[0], self._g_lat[1], rho, vel, cfg.nx, self.goff)
-        out = vel.astype(np.float64) * cfg.units.velocity
+                         self._g_lat[0], self._g_lat[1], rho, out, cfg.nx, self.goff, self._fs,
+                         self._vs)
         w = cfg.walls
         fill_ghosts_odd(out, self.goff, w.bottom_velocity, w.top_velocity)
         return out
@@ -287,10 +296,10 @@ class LBMSolver(FluidSolver):
         ny, nx = cfg.ny, cfg.nx
         rho = np.empty((ny, nx), dtype=self.dtype)
         vel = np.zeros((2, ny + 2 * self.goff, nx), dtype=self.dtype)
-        fl = self._force_lat if self._has_force else self._dummy2
+        fl = self._force if self._has_force else self._dummy2
         walls = 0 if cfg.walls.periodic_y else 1
         _kernels.moments(self._f, self._parity, walls, self._ub, self._ut, fl, self._has_force,
-                         self._g_lat[0], self._g_lat[1], rho, vel, nx, self.goff)
+                         self._g_lat[0], self._g_lat[1], rho, vel, nx, self.goff, self._fs, 1.0)
         return rho, vel[:, self.goff:self.goff + ny, :]
 
     def fields(self) -> dict:
