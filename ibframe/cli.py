@@ -78,6 +78,10 @@ def _cmd_validate(args) -> int:
         kw["t_end_diff"] = args.time
     if args.precision:
         kw["precision"] = args.precision
+    if args.t_end is not None:
+        if not args.t_end > 0:
+            raise IbframeError(f"validate: --t-end must be > 0 s, got {args.t_end}")
+        kw["t_end"] = args.t_end
     res = CASES[args.case](**kw)
     json_path = Path(args.json or f"results/validate_{args.case}_{args.solver}.json")
     if args.case in ("platelet-shear", "stiff-membrane"):
@@ -202,6 +206,8 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--collision", choices=["bgk", "trt"])
     v.add_argument("--time", type=float, help="end time in units of W^2/nu")
     v.add_argument("--precision", choices=["float64", "float32"])
+    v.add_argument("--t-end", type=float, help="end time [s] of ellipse-relaxation "
+                   "(default 1.5e-3)")
     v.set_defaults(func=_cmd_validate)
 
     pl = sub.add_parser("plot", help="draw a run: flow and cell outlines, optionally a GIF")

@@ -341,7 +341,7 @@ CASES = {
                                                      if k not in ("t_end_diff",)}),
     "tether-stability": lambda **kw: run_tether_stability(**kw),
     "ellipse-relaxation": lambda **kw: run_ellipse_relaxation(
-        **{k: v for k, v in kw.items() if k in ("solver", "resolutions")}),
+        **{k: v for k, v in kw.items() if k in ("solver", "resolutions", "t_end")}),
     "platelet-shear": lambda **kw: run_platelet_shear(**{k: v for k, v in kw.items()
                                                          if k == "solver"}),
     "stiff-membrane": lambda **kw: run_stiff_membrane(**{k: v for k, v in kw.items()
@@ -474,19 +474,25 @@ def run_ellipse_relaxation(solver: str = "lbm", schemes=("seed", "midpoint"),
     area (3.82 um; the seed's platelet moduli S = 1e-1 dyn/cm, EB = 2e-11 dyn cm) relaxes in
     fluid at rest on a 10 um periodic box. Reported per grid: the enclosed-area drift per unit
     time, the final radius against the circle of the initial area, the final axis ratio; the
-    observed order of the radius error per scheme. dt is refined with h (the explicit IB limit
-    is proportional to h): dt = 4e-8 s x 20 / n."""
+    observed order of the radius error per scheme, and the axis ratio at ten times (t, ratio)
+    per run. dt is refined with h (the explicit IB limit is proportional to h):
+    dt = 4e-8 s x 20 / n."""
     out = {"case": "ellipse-relaxation", "solver": solver, "t_end_s": t_end, "schemes": {}}
     for scheme in schemes:
-        hs, errs, drift, ratio, walls = [], [], [], [], []
+        hs, errs, drift, ratio, walls, history = [], [], [], [], [], []
         for n in resolutions:
             h = 10e-6 / n
             dt = 4e-8 * 20 / n
             sim = build(load_scene(_relax_scene(solver, scheme, h, dt, t_end)))
             d0 = sim.cells.diagnostics(sim.structures.X)
             t0 = time.perf_counter()
-            sim.run(progress=False, output=False)
+            hist = [(0.0, float(d0["axis_ratio"][0]))]
+            for _ in range(10):
+                sim.run(duration=t_end / 10, progress=False, output=False)
+                hist.append((sim.solver.t, float(sim.cells.diagnostics(sim.structures.X)
+                                                 ["axis_ratio"][0])))
             walls.append(time.perf_counter() - t0)
+            history.append(hist)
             d1 = sim.cells.diagnostics(sim.structures.X)
             A0, A1 = d0["area"][0], d1["area"][0]
             r_eq = math.sqrt(A0 / math.pi)
@@ -495,9 +501,10 @@ def run_ellipse_relaxation(solver: str = "lbm", schemes=("seed", "midpoint"),
             errs.append(abs(r_fin / r_eq - 1))
             drift.append((A1 / A0 - 1) / sim.solver.t)
             ratio.append(float(d1["axis_ratio"][0]))
-        pair, fit = observed_orders(hs, errs)
+        pair, fit = observed_orders(hs, errs) if len(hs) > 1 else ([float("nan")], float("nan"))
         out["schemes"][scheme] = {"h": hs, "errors": errs, "radius_error": errs,
                                   "area_drift_per_s": drift, "final_axis_ratio": ratio,
+                                  "axis_ratio_history": history,
                                   "observed_order": pair[-1], "pairwise_orders": pair,
                                   "wall_seconds": walls}
     first = out["schemes"][schemes[0]]

@@ -135,3 +135,27 @@ def test_areas_match_the_diagnostics_for_wide_cells_in_a_small_box():
     X = m.initial_positions()
     np.testing.assert_allclose(m.areas(X), m.diagnostics(X)["area"], rtol=1e-12)
     assert m.areas(X)[0] == pytest.approx(math.pi * 2.6e-6 * 1.4e-6, rel=2e-3)
+
+
+def test_libm_free_atan2_matches_numpy():
+    """The turning angle's atan2 (structures._kernels._atan2, written so that the force loop
+    vectorises) agrees with numpy.arctan2 to a few ulp over all quadrants and 25 decades."""
+    import numba as nb
+
+    @nb.njit(error_model="numpy")
+    def run(y, x, out):
+        for k in range(y.shape[0]):
+            out[k] = _kernels._atan2(y[k], x[k])
+
+    rng = np.random.default_rng(7)
+    th = rng.uniform(-math.pi, math.pi, 200_000)
+    r = np.exp(rng.uniform(-30, 25, th.size))
+    x, y = r * np.cos(th), r * np.sin(th)
+    x[:6] = [1.0, -1.0, 0.0, 0.0, -2.0, 3.0]
+    y[:6] = [0.0, 0.0, 1.0, -1.0, 1e-300, -1e-300]
+    out = np.empty_like(x)
+    run(y, x, out)
+    ref = np.arctan2(y, x)
+    ulp = np.abs(out - ref) / np.spacing(np.maximum(np.abs(ref), 1e-300))
+    assert np.max(ulp) <= 8.0
+    assert out[1] == pytest.approx(math.pi, abs=1e-15)
