@@ -44,11 +44,12 @@ def _atan2(y, x):
     (tests/test_membrane.py). atan2(0, 0) = 0.
     """
     r = math.sqrt(x * x + y * y)
-    t = y / (r + x) if x >= 0.0 else (r - x) / y
-    t = t if r > 0.0 else 0.0
-    big = abs(t) > 1.0
-    u = (-1.0 / t) if big else t
-    base = math.copysign(_HALF_PI, t) if big else 0.0
+    num = y if x >= 0.0 else r - x          # t = num / den
+    den = r + x if x >= 0.0 else y
+    big = abs(num) > abs(den)               # only for x < 0, where num > 0: sign(t) = sign(y)
+    u = (-den / num) if big else num / den  # one division for both cases
+    u = u if r > 0.0 else 0.0
+    base = math.copysign(_HALF_PI, den) if big else 0.0
     w = u / (1.0 + math.sqrt(1.0 + u * u))
     v = w / (1.0 + math.sqrt(1.0 + w * w))
     z = v * v
@@ -58,18 +59,19 @@ def _atan2(y, x):
 
 
 @nb.njit(inline="always", **_JIT)
-def _edge_terms(xa, ya, xb, yb, L0, law, c1, c2, Lx):
+def _edge_terms(xa, ya, xb, yb, iL02, law, c1, c2, Lx, iLx):
     """Edge a -> b (minimum image in x): (dx, dy, 1/|d|^2, T(lambda)/|d|), T the tension law
-    (Skalak, seed eq. 12, when law == 0; Hooke, section 3.2, is the same formula with K = 0)."""
+    (Skalak, seed eq. 12, when law == 0; Hooke, section 3.2, is the same formula with K = 0);
+    iL02 = 1 / L0^2, iLx = 1 / Lx (one division per edge)."""
     dx = xb - xa
-    dx -= Lx * math.floor(dx / Lx + 0.5)
+    dx -= Lx * math.floor(dx * iLx + 0.5)
     dy = yb - ya
     l2 = dx * dx + dy * dy
-    lb = math.sqrt(l2)
-    lam2 = l2 / (L0 * L0)
+    il = 1.0 / math.sqrt(l2)
+    lam2 = l2 * iL02
     K = c2 if law == 0 else 0.0
     T = (lam2 - 1.0) * (c1 + K * lam2 * (lam2 + 1.0))
-    return dx, dy, 1.0 / l2, T / lb
+    return dx, dy, il * il, T * il
 
 
 @nb.njit(inline="always", **_JIT)
@@ -89,13 +91,13 @@ def _vertex_force(ax, ay, cx, cy, tp, tk, ia, ib, mp, mk, mq):
 
 
 @nb.njit(parallel=True, **_JIT)
-def membrane_forces(X, offsets, L0, theta0, ell, law, c1, c2, EB, Lx, out, work):
+def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, work):
     """out[k] = -dE/dX_k (N/m per depth) for all markers (energy: module docstring).
 
     X : (N, 2) [m]; offsets : (n_cells + 1,) int64, cell c's ring is markers
     offsets[c] .. offsets[c+1]-1 in order (so nxt[k] = k + 1 and prv[k] = k - 1 within a ring);
-    per-marker L0, theta0, ell, law, c1, c2, EB as in the module docstring; Lx [m] the period in
-    x; out : (N, 2) [N/m], overwritten; work : (5, N) float64 scratch.
+    per marker iL02 = 1 / L0^2 [1/m^2] and theta0, ell, law, c1, c2, EB as in the module
+    docstring; Lx [m] the period in x; out : (N, 2) [N/m], overwritten; work : (5, N) scratch.
 
     Parallel over cells, three passes per cell (no races: a cell writes only its own entries):
     (1) per edge k -> k+1 its vector b_k, 1/|b_k|^2 and T_k/|b_k|; (2) per vertex the bending
@@ -110,6 +112,7 @@ def membrane_forces(X, offsets, L0, theta0, ell, law, c1, c2, EB, Lx, out, work)
     il2 = work[2]
     tn = work[3]
     m = work[4]
+    iLx = 1.0 / Lx
     for c in nb.prange(offsets.shape[0] - 1):
         s = offsets[c]
         e = offsets[c + 1]
@@ -120,10 +123,10 @@ def membrane_forces(X, offsets, L0, theta0, ell, law, c1, c2, EB, Lx, out, work)
             continue
         for k in range(s, e - 1):
             bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[k + 1, 0], X[k + 1, 1],
-                                                      L0[k], law[k], c1[k], c2[k], Lx)
+                                                      iL02[k], law[k], c1[k], c2[k], Lx, iLx)
         k = e - 1
-        bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[s, 0], X[s, 1], L0[k],
-                                                  law[k], c1[k], c2[k], Lx)
+        bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[s, 0], X[s, 1], iL02[k],
+                                                  law[k], c1[k], c2[k], Lx, iLx)
         m[s] = EB[s] / ell[s] * (_turn(bx[e - 1], by[e - 1], bx[s], by[s]) - theta0[s])
         for k in range(s + 1, e):
             m[k] = EB[k] / ell[k] * (_turn(bx[k - 1], by[k - 1], bx[k], by[k]) - theta0[k])

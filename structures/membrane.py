@@ -115,6 +115,7 @@ class MembraneSet:
         self._X0[:, 0] = np.mod(self._X0[:, 0], self.Lx)
         self._F = np.zeros_like(self._X0)
         self._work = np.empty((5, len(self._X0)))
+        self._iL02 = 1.0 / self.L0 ** 2         # rest lengths are fixed
 
     @property
     def n_markers(self) -> int:
@@ -133,7 +134,7 @@ class MembraneSet:
     def forces(self, X: np.ndarray, t: float = 0.0) -> np.ndarray:
         """(N, 2) marker forces [N/m] = -dE/dX (numba kernel)."""
         _kernels.membrane_forces(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
-                                 self.L0, self.theta0, self.ell, self.law, self.c1, self.c2,
+                                 self._iL02, self.theta0, self.ell, self.law, self.c1, self.c2,
                                  self.EB, self.Lx, self._F, self._work)
         return self._F
 
