@@ -159,3 +159,19 @@ def test_libm_free_atan2_matches_numpy():
     ulp = np.abs(out - ref) / np.spacing(np.maximum(np.abs(ref), 1e-300))
     assert np.max(ulp) <= 8.0
     assert out[1] == pytest.approx(math.pi, abs=1e-15)
+
+
+def test_ellipse_relaxation_case_conserves_area_and_relaxes():
+    """``ibframe validate ellipse-relaxation`` on small grids: the enclosed area is conserved
+    (incompressible fluid, to the IB leak) and the axis ratio falls monotonically toward 1
+    (the elastic energy is dissipated), for both schemes."""
+    from ibframe.validation_cases import run_ellipse_relaxation
+    res = run_ellipse_relaxation("lbm", resolutions=(20, 40), t_end=4e-4)
+    for scheme, r in res["schemes"].items():
+        for drift, hist in zip(r["area_drift_per_s"], r["axis_ratio_history"]):
+            assert abs(drift) * 4e-4 < 2e-4, scheme            # area change < 0.02 %
+            ratios = [a for _, a in hist]
+            assert ratios[0] == pytest.approx(2.6 / 1.4, rel=0.02)
+            assert all(b < a for a, b in zip(ratios, ratios[1:])), (scheme, ratios)
+            assert 1.0 < ratios[-1] < 0.85 * ratios[0]
+        assert r["radius_error"][1] < r["radius_error"][0]
