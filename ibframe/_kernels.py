@@ -498,12 +498,11 @@ def spread_stencil(W, I, band, F, out, inv_h2, support, periodic_y, accumulate):
     zeroing is fused into the band passes, so each band is cleared while it is in cache) or added
     to. F : (N, 2) float64 [N/m]; inv_h2 = 1 / h^2 [1/m^2]; W, I, band from :func:`stencil`.
 
-    Race-free parallel scatter by colouring of row bands (module docstring): runs of markers in
-    one band are counting-sorted by band, the even bands run in parallel (in contiguous blocks
-    per thread, balanced by marker count), then the odd ones. In the even pass
-    the thread of band b owns bands b and b + 1 outright (band b + 2 starts beyond its reach), so
-    it clears both before adding; every band is cleared exactly once. Bitwise independent of the
-    number of threads.
+    Race-free parallel scatter by blocks of row bands (module docstring): runs of markers in
+    one band are counting-sorted by band; blocks of >= 2 bands (balanced by marker count) sweep
+    their bands but the first in parallel (phase 1, clearing the rows they write first), then the
+    blocks' first bands run in parallel (phase 2). Every row is cleared exactly once. The blocks
+    do not depend on the thread count: bitwise independent of the number of threads.
     """
     n = F.shape[0]
     ny = out.shape[1]

@@ -155,7 +155,7 @@ threads = 1
 
 @pytest.mark.parametrize("solver", ["lbm", "fftns"])
 def test_results_do_not_depend_on_the_thread_count(solver, tmp_path):
-    """LBM, spreading (coloured bands), interpolation and membrane forces are bitwise
+    """LBM, spreading (blocks of row bands), interpolation and membrane forces are bitwise
     independent of the thread count; FFTW's threaded plans agree to round-off."""
     out = {}
     for n in (1, 2):
