@@ -76,3 +76,12 @@ def test_read_frames_loads_the_run(run_dir):
     d = read_frames(out / "short.h5")
     assert d["velocity"].shape == (5, 2, 50, 20) and len(d["time"]) == 5
     assert d["attrs"]["solver"] == "lbm" and d["y"][0] == pytest.approx(0.5e-6, rel=1e-12)
+
+
+def test_validate_rejects_a_non_positive_t_end(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "ibframe.cli", "validate", "ellipse-relaxation",
+                        "--t-end", "-1", "--json", str(tmp_path / "x.json")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "--t-end must be > 0 s" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x.json").exists()
