@@ -349,6 +349,13 @@ def _rows(j, force, has_force, zero, rho, vel, write_macro, scratch, goff):
 _NCHUNK = 64
 
 
+@nb.njit(inline="always", **_JIT)
+def _in_dtype(f, a, b, c, d, e, g):
+    """The scalars converted to f's dtype (float32 kernels stay float32)."""
+    T = f.dtype.type
+    return T(a), T(b), T(c), T(d), T(e), T(g)
+
+
 # --- public kernels ---------------------------------------------------------------------------
 @nb.njit(**_PJIT)
 def aa_even(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, vel,
@@ -359,13 +366,7 @@ def aa_even(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, v
     Guo et al. 2002; AA pattern, Bailey et al. 2009). ``walls``, ``ub``, ``ut`` are unused here
     (bounce-back happens in the odd step's gather) but kept for a common signature.
     """
-    T = f.dtype.type
-    gx_ = T(gx)
-    gy_ = T(gy)
-    wp = T(omega_p)
-    wm = T(omega_m)
-    fs_ = T(fs)
-    vs_ = T(vs)
+    gx_, gy_, wp, wm, fs_, vs_ = _in_dtype(f, gx, gy, omega_p, omega_m, fs, vs)
     ny = f.shape[1]
     zero = np.zeros((2, nx), dtype=f.dtype)
     nch = min(ny, _NCHUNK)
@@ -387,12 +388,7 @@ def aa_odd(f, force, has_force, gx, gy, omega_p, omega_m, walls, ub, ut, rho, ve
     section 2.4; Guo et al. 2002; AA pattern, Bailey et al. 2009).
     """
     T = f.dtype.type
-    gx_ = T(gx)
-    gy_ = T(gy)
-    wp = T(omega_p)
-    wm = T(omega_m)
-    fs_ = T(fs)
-    vs_ = T(vs)
+    gx_, gy_, wp, wm, fs_, vs_ = _in_dtype(f, gx, gy, omega_p, omega_m, fs, vs)
     cb = T(ub) / T(6.0)
     ct = T(ut) / T(6.0)
     ny = f.shape[1]

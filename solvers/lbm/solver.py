@@ -175,8 +175,9 @@ class LBMSolver(FluidSolver):
         from ibframe.resources import check_memory
         item = 4 if scene.lbm.precision == "float32" else 8
         nodes = (ny + 2 * GHOST) * _kernels.padded_nx(nx)
-        # populations (9), force, velocity (2 + 2, solver precision), physical velocity and the
-        # coupling's force buffer (2 + 2, float64), density
+        # populations (9), the solver's force copy, velocity (2 + 2) and density (1), the
+        # coupling's force buffer (2), all in the solver's precision: 16 items; the estimate
+        # also adds 32 B per node (an upper bound, as quoted in the bad-scene catalogue)
         check_memory(nodes * (14 * item + 32), f"a {nx} x {ny} lattice")
         cfg = LBMConfig(nx=nx, ny=ny, units=units, walls=d.walls, body_force=d.body_force,
                         collision=scene.lbm.collision, trt_magic=scene.lbm.trt_magic,
@@ -279,28 +280,28 @@ class LBMSolver(FluidSolver):
     def current_velocity(self) -> np.ndarray:
         """Guo velocity at the current time t (moments pass, corrected with the last force), on
         the IB grid with ghost rows filled [m/s]."""
+        _, vel = self._moments_ib(self._vs)
+        w = self.config.walls
+        fill_ghosts_odd(vel, self.goff, w.bottom_velocity, w.top_velocity)
+        return vel
+
+    def _moments_ib(self, vs: float):
+        """(rho (ny, nx) lattice units, vs * Guo velocity on the IB grid (2, ny + 2 goff, nx),
+        ghost rows zero) at the current time: one moments pass."""
         cfg = self.config
-        out = np.zeros((2, cfg.ny + 2 * self.goff, cfg.nx), dtype=self.dtype)
         rho = np.empty((cfg.ny, cfg.nx), dtype=self.dtype)
+        vel = np.zeros((2, cfg.ny + 2 * self.goff, cfg.nx), dtype=self.dtype)
         fl = self._force if self._has_force else self._dummy2
         walls = 0 if cfg.walls.periodic_y else 1
         _kernels.moments(self._f, self._parity, walls, self._ub, self._ut, fl, self._has_force,
-                         self._g_lat[0], self._g_lat[1], rho, out, cfg.nx, self.goff, self._fs,
-                         self._vs)
-        w = cfg.walls
-        fill_ghosts_odd(out, self.goff, w.bottom_velocity, w.top_velocity)
-        return out
+                         self._g_lat[0], self._g_lat[1], rho, vel, cfg.nx, self.goff, self._fs,
+                         vs)
+        return rho, vel
 
     def _moments(self):
-        cfg = self.config
-        ny, nx = cfg.ny, cfg.nx
-        rho = np.empty((ny, nx), dtype=self.dtype)
-        vel = np.zeros((2, ny + 2 * self.goff, nx), dtype=self.dtype)
-        fl = self._force if self._has_force else self._dummy2
-        walls = 0 if cfg.walls.periodic_y else 1
-        _kernels.moments(self._f, self._parity, walls, self._ub, self._ut, fl, self._has_force,
-                         self._g_lat[0], self._g_lat[1], rho, vel, nx, self.goff, self._fs, 1.0)
-        return rho, vel[:, self.goff:self.goff + ny, :]
+        """(rho, Guo velocity) at the current time in lattice units, physical rows only."""
+        rho, vel = self._moments_ib(1.0)
+        return rho, vel[:, self.goff:self.goff + self.config.ny, :]
 
     def fields(self) -> dict:
         rho, vel = self._moments()
