@@ -240,12 +240,11 @@ def band_layout(ny, support, periodic_y):
     Band b holds rows ``[b*bh, (b+1)*bh)``, the last band also the remainder
     up to ny; a marker whose first stencil row is r belongs to band
     ``min(r // bh, nb - 1)``.  Every band is at least ``support`` rows high
-    when ``nb > 1``; ``nb`` is even when y is periodic (band nb-1 touches band 0
-    across the wrap); ``nb == 1`` means serial.
+    when ``nb > 1``; ``nb == 1`` means serial. (With periodic y band nb-1 also
+    reaches band 0 across the wrap; the block scheme of :func:`spread_stencil`
+    allows for that.)
     """
     nb = ny // support
-    if periodic_y and nb % 2 == 1:
-        nb -= 1
     if nb < 2:
         nb = 1
     return nb, ny // nb
@@ -677,6 +676,13 @@ def stencil_buffers(n: int, support: int):
             np.empty(n, dtype=np.int64))
 
 
+def _stencil_of(X, h, x0, y0, kid, support, periodic_y, grid):
+    """Fresh stencils (W, I, band) of X on the grid of the (2, ny, nx) array ``grid``."""
+    W, I, band = stencil_buffers(X.shape[0], support)
+    stencil(X, h, x0, y0, kid, support, periodic_y, grid.shape[2], grid.shape[1], W, I, band)
+    return W, I, band
+
+
 def spread(X, F, out, h, x0, y0, kid, support, periodic_y):
     """Scatter-add the force density of Lagrangian forces into ``out``.
 
@@ -689,9 +695,7 @@ def spread(X, F, out, h, x0, y0, kid, support, periodic_y):
     (``ibframe.delta.DeltaKernel``); periodic_y : bool. Without periodic y a marker whose stencil
     rows leave [0, ny) contributes nothing (the coupling rejects such markers first).
     """
-    ny, nx = out.shape[1], out.shape[2]
-    W, I, band = stencil_buffers(X.shape[0], support)
-    stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band)
+    W, I, band = _stencil_of(X, h, x0, y0, kid, support, periodic_y, out)
     if X.shape[0]:
         spread_stencil(W, I, band, F, out, 1.0 / (h * h), support, periodic_y, True)
 
@@ -703,9 +707,7 @@ def interpolate(u, X, h, x0, y0, kid, support, periodic_y, out):
     [m/s]; X : (N, 2) float64 [m]; out : (N, 2) float64 [m/s], overwritten. Other arguments as in
     :func:`spread`.
     """
-    ny, nx = u.shape[1], u.shape[2]
-    W, I, band = stencil_buffers(X.shape[0], support)
-    stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band)
+    W, I, _ = _stencil_of(X, h, x0, y0, kid, support, periodic_y, u)
     if X.shape[0]:
         interpolate_stencil(W, I, u, support, out)
 
@@ -744,6 +746,19 @@ def _stencil(s: float, support: int, kernel):
     return idx, kernel.phi(s - idx)
 
 
+def _reference_stencil(X, k, h, x0, y0, support, kernel, nx, ny, periodic_y):
+    """Marker k's wrapped rows jj, columns ii and (support, support) weights phi(ry) phi(rx)
+    (numpy); ValueError if, with walls, its rows leave [0, ny)."""
+    ii, wx = _stencil((X[k, 0] - x0) / h, support, kernel)
+    jj, wy = _stencil((X[k, 1] - y0) / h, support, kernel)
+    ii = ii % nx
+    if periodic_y:
+        jj = jj % ny
+    elif jj.min() < 0 or jj.max() >= ny:
+        raise ValueError(f"marker {k}: stencil rows {jj.min()}..{jj.max()} outside [0, {ny})")
+    return jj, ii, np.outer(wy, wx)
+
+
 def spread_reference(X, F, out, h, x0, y0, kid, support, periodic_y):
     """Plain-numpy reference of :func:`spread` (loop over markers, outer-product stencil)."""
     kernel = delta_by_kid(kid)
@@ -753,14 +768,8 @@ def spread_reference(X, F, out, h, x0, y0, kid, support, periodic_y):
     F = np.asarray(F, dtype=np.float64)
     acc = np.zeros(out.shape, dtype=np.float64)
     for k in range(X.shape[0]):
-        ii, wx = _stencil((X[k, 0] - x0) / h, support, kernel)
-        jj, wy = _stencil((X[k, 1] - y0) / h, support, kernel)
-        ii = ii % nx
-        if periodic_y:
-            jj = jj % ny
-        elif jj.min() < 0 or jj.max() >= ny:
-            raise ValueError(f"marker {k}: stencil rows {jj.min()}..{jj.max()} outside [0, {ny})")
-        w = np.outer(wy, wx) / h**2
+        jj, ii, w = _reference_stencil(X, k, h, x0, y0, support, kernel, nx, ny, periodic_y)
+        w = w / h**2
         for c in range(2):
             # np.add.at accumulates repeated indices (tiny periodic grids)
             np.add.at(acc[c], (jj[:, None], ii[None, :]), F[k, c] * w)
@@ -774,13 +783,6 @@ def interpolate_reference(u, X, h, x0, y0, kid, support, periodic_y, out):
     ny, nx = u.shape[1], u.shape[2]
     X = np.asarray(X, dtype=np.float64)
     for k in range(X.shape[0]):
-        ii, wx = _stencil((X[k, 0] - x0) / h, support, kernel)
-        jj, wy = _stencil((X[k, 1] - y0) / h, support, kernel)
-        ii = ii % nx
-        if periodic_y:
-            jj = jj % ny
-        elif jj.min() < 0 or jj.max() >= ny:
-            raise ValueError(f"marker {k}: stencil rows {jj.min()}..{jj.max()} outside [0, {ny})")
-        w = np.outer(wy, wx)
+        jj, ii, w = _reference_stencil(X, k, h, x0, y0, support, kernel, nx, ny, periodic_y)
         for c in range(2):
             out[k, c] = np.sum(u[c][jj[:, None], ii[None, :]].astype(np.float64) * w)
