@@ -75,10 +75,6 @@ class IBCoupling:
         raise SimulationError(f"marker {k}: y = {X[k, 1]:.6g} m is outside the channel "
                               f"[{lo:.6g}, {hi:.6g}] m", marker=k)
 
-    def check_markers(self, X: np.ndarray) -> None:
-        """Raise SimulationError if a marker is non-finite or its stencil leaves the grid."""
-        self.stencil(X)
-
     def advance(self, X: np.ndarray, U: np.ndarray, dt: float,
                 out: "np.ndarray | None" = None) -> np.ndarray:
         """Marker positions X + dt U (N, 2) [m], x wrapped into the periodic box (one pass)."""

@@ -96,9 +96,9 @@ class Simulation:
             _warnings.warn(w, IbframeWarning, stacklevel=3)
         f0 = None
         if self.structures.n_markers:
-            self.coupling.check_markers(self.structures.X)
-            f0 = self.coupling.spread(self.structures.X,
-                                      self.structures.forces(self.structures.X, 0.0)).copy()
+            X = self.structures.X
+            st = self.coupling.stencil(X)      # checked: names a marker outside the channel
+            f0 = self.coupling.spread(X, self.structures.forces(X, 0.0), stencil=st).copy()
         self.solver.initialize(force=f0)
 
     # -- output helpers --------------------------------------------------------------------
