@@ -1,7 +1,8 @@
 """Checkpoints: the complete state of a run in one HDF5 file, written atomically.
 
 Layout: attrs ``scene`` (JSON), ``step``, ``t`` [s], ``frames`` (output frames written so far),
-``ibframe_version``, ``git_revision``; group /solver (the solver's :meth:`state`, arrays and
+``ibframe_version``, ``git_revision``, ``rng_state`` (JSON of the run's numpy bit-generator
+state); group /solver (the solver's :meth:`state`, arrays and
 scalars as attrs) and /structures (``X`` marker positions [m], ``U`` last marker velocities).
 A checkpoint is written to ``NAME.tmp``, flushed and fsync'ed, then renamed, so a crash leaves
 either the old or the new file, never half of one; the last ``keep`` are kept.
@@ -18,7 +19,7 @@ import numpy as np
 from .errors import SceneError, SimulationError
 
 
-def save_checkpoint(path, scene_json: str, solver, structures, frames: int) -> Path:
+def save_checkpoint(path, scene_json: str, solver, structures, frames: int, rng=None) -> Path:
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -28,6 +29,8 @@ def save_checkpoint(path, scene_json: str, solver, structures, frames: int) -> P
             f.attrs.update({"scene": scene_json, "step": solver.step_count, "t": solver.t,
                             "frames": frames, "solver": solver.name,
                             "ibframe_version": package_version(), "git_revision": git_revision()})
+            if rng is not None:
+                f.attrs["rng_state"] = json.dumps(rng.bit_generator.state)
             g = f.create_group("solver")
             for k, v in solver.state().items():
                 if isinstance(v, np.ndarray):
@@ -52,7 +55,8 @@ def save_checkpoint(path, scene_json: str, solver, structures, frames: int) -> P
 
 
 def load_checkpoint(path) -> dict:
-    """Read a checkpoint into {'scene', 'step', 't', 'frames', 'solver': {...}, 'X', 'U'}."""
+    """Read a checkpoint into {'scene', 'step', 't', 'frames', 'solver': {...}, 'X', 'U',
+    'rng_state'}."""
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:
@@ -63,6 +67,8 @@ def load_checkpoint(path) -> dict:
             out["solver_state"] = st
             out["X"] = f["structures/X"][...]
             out["U"] = f["structures/U"][...] if "U" in f["structures"] else None
+            rs = f.attrs.get("rng_state")
+            out["rng_state"] = None if rs is None else json.loads(rs)
     except (OSError, KeyError) as exc:
         raise SceneError(f"--restart {str(path)!r}: not a readable ibframe checkpoint ({exc})") from None
     out["step"] = int(out["step"])

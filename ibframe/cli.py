@@ -82,6 +82,11 @@ def _cmd_validate(args) -> int:
         if not args.t_end > 0:
             raise IbframeError(f"validate: --t-end must be > 0 s, got {args.t_end}")
         kw["t_end"] = args.t_end
+    if args.marker_spacing is not None:
+        if not 0 < args.marker_spacing <= 4:
+            raise IbframeError(f"validate: --marker-spacing must be in (0, 4] (units of h), "
+                               f"got {args.marker_spacing}")
+        kw["marker_spacing"] = args.marker_spacing
     res = CASES[args.case](**kw)
     json_path = Path(args.json or f"results/validate_{args.case}_{args.solver}.json")
     if args.case in ("platelet-shear", "stiff-membrane"):
@@ -208,6 +213,8 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--precision", choices=["float64", "float32"])
     v.add_argument("--t-end", type=float, help="end time [s] of ellipse-relaxation "
                    "(default 1.5e-3)")
+    v.add_argument("--marker-spacing", type=float, help="membrane marker spacing in units of h "
+                   "for ellipse-relaxation (default 0.5, the seed's rule)")
     v.set_defaults(func=_cmd_validate)
 
     pl = sub.add_parser("plot", help="draw a run: flow and cell outlines, optionally a GIF")

@@ -271,6 +271,28 @@ class Cell:
 
 
 @_scene_dataclass
+class Packing:
+    """Cells placed at random (``[packing]``), added to the ``[[cells]]`` listed by hand.
+
+    Random sequential addition: each new cell gets a uniform random centre and orientation and is
+    kept when it stays ``gap`` away from the walls and from every cell placed before; the draws
+    come from the run's generator (``Scene.seed``), so a scene and a seed give one packing. Red
+    cells take the seed's Table I moduli and 8 um outline, platelets Table II and a circle.
+    """
+
+    hematocrit: Number(ge=0, lt=0.6) = 0.0
+    """Red-cell area fraction of the domain (2D hematocrit), e.g. 0.4; the count is rounded."""
+    platelets: Number(ge=0, integer=True) = 0
+    """How many platelets to add."""
+    platelet_diameter: Quantity("length", gt=0) = 2e-6
+    """Platelet diameter (default 2 um)."""
+    gap: Optional[Quantity("length", ge=0)] = None
+    """Smallest distance between two cells' markers, and from a cell to a wall (default: h)."""
+    max_attempts: Number(ge=1, integer=True) = 20000
+    """Tries per cell before the packing gives up with an error naming the cell."""
+
+
+@_scene_dataclass
 class Machine:
     """Machine settings, kept apart from the physics."""
 
@@ -301,6 +323,10 @@ class Scene:
     machine: Machine = dataclasses.field(default_factory=Machine)
     cells: tuple[Cell, ...] = ()
     """Immersed cells, ``[[cells]]`` tables."""
+    packing: Packing = dataclasses.field(default_factory=Packing)
+    seed: Number(ge=0, integer=True) = 0
+    """Seed of the run's random-number generator (numpy PCG64): the cell packing and any
+    stochastic model draw from it; its state is saved in checkpoints."""
     checkpoint: Checkpoint = dataclasses.field(default_factory=Checkpoint)
 
 

@@ -72,10 +72,17 @@ class Simulation:
         self.coupling = IBCoupling(self.solver.ib_grid, scene.ib.delta,
                                    dtype=getattr(self.solver, "dtype", np.float64))
         self.structures = structures if structures is not None else StructureSet()
+        #: the run's random-number generator (Scene.seed); saved in and restored from checkpoints
+        self.rng = np.random.default_rng(scene.seed)
+        g = self.solver.ib_grid
+        nx_, ny_ = scene_grid_shape(scene.domain)
+        if scene.packing.hematocrit > 0 or scene.packing.platelets > 0:
+            packed = get_structure("cell_packing")(scene, g.h, nx_ * g.h,
+                                                   scene.domain.y_boundary == "walls", ny_ * g.h,
+                                                   self.rng)
+            scene = self.scene = dataclasses.replace(scene, cells=scene.cells + tuple(packed))
         self.cells = None
         if scene.cells:
-            g = self.solver.ib_grid
-            nx_, ny_ = scene_grid_shape(scene.domain)
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h,
                                                 scene.domain.y_boundary == "walls", ny_ * g.h)
             self.structures.add([self.cells])
@@ -221,7 +228,7 @@ class Simulation:
         """Write a checkpoint of the current state (atomically) and prune old ones."""
         from .checkpoint import prune, save_checkpoint
         p = save_checkpoint(self._checkpoint_path(directory), scene_to_json(self.scene),
-                            self.solver, self.structures, frames)
+                            self.solver, self.structures, frames, rng=self.rng)
         prune(p.parent, self.scene.output.name or self.scene.name, self.scene.checkpoint.keep)
         return p
 
@@ -243,6 +250,8 @@ class Simulation:
                              f"the scene {len(self.structures.X)}")
         self.structures.X = ck["X"].copy()
         self.structures.U = None if ck["U"] is None else ck["U"].copy()
+        if ck["rng_state"] is not None:
+            self.rng.bit_generator.state = ck["rng_state"]
         return ck["frames"]
 
     def run(self, duration: "float | None" = None, progress: bool = True, output: bool = True,

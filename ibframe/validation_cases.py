@@ -341,7 +341,8 @@ CASES = {
                                                      if k not in ("t_end_diff",)}),
     "tether-stability": lambda **kw: run_tether_stability(**kw),
     "ellipse-relaxation": lambda **kw: run_ellipse_relaxation(
-        **{k: v for k, v in kw.items() if k in ("solver", "resolutions", "t_end")}),
+        **{k: v for k, v in kw.items() if k in ("solver", "resolutions", "t_end",
+                                                       "marker_spacing")}),
     "platelet-shear": lambda **kw: run_platelet_shear(**{k: v for k, v in kw.items()
                                                          if k == "solver"}),
     "stiff-membrane": lambda **kw: run_stiff_membrane(**{k: v for k, v in kw.items()
@@ -453,8 +454,16 @@ def run_stiff_membrane(solver: str = "lbm", schemes=("seed", "midpoint"), lo=1e-
 # Membrane validations: an ellipse relaxing to a circle; a platelet in shear
 # ---------------------------------------------------------------------------------------------
 
-def _relax_scene(solver, scheme, h, dt, t_end, L=10e-6, axes=(2.6e-6, 1.4e-6)):
-    D = 2 * math.sqrt(axes[0] * axes[1])  # the rest circle is the ellipse's equal-area circle
+#: rest diameter of the relaxing membrane over the diameter of the ellipse's equal-area circle:
+#: below 1 the membrane stays stretched (uniform tension S (1/0.81 - 1) = 0.23 S on the final
+#: circle), so a perturbation of the circle feels a restoring force linear in its size. With the
+#: equal-area circle as the rest shape the tension vanishes on the circle, the restoring force is
+#: quadratic and the ellipse stalls (measured: axis ratio 1.021 after 40 ms).
+RELAX_PRESTRETCH = 0.9
+
+
+def _relax_scene(solver, scheme, h, dt, t_end, L=10e-6, axes=(2.6e-6, 1.4e-6), spacing=0.5):
+    D = RELAX_PRESTRETCH * 2 * math.sqrt(axes[0] * axes[1])
     n = int(round(L / h))
     return {"name": "ellipse_relaxation", "solver": solver,
             "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{L / n!r} m",
@@ -465,25 +474,35 @@ def _relax_scene(solver, scheme, h, dt, t_end, L=10e-6, axes=(2.6e-6, 1.4e-6)):
             "output": {"profile_plot": False},
             "cells": [{"kind": "platelet", "diameter": f"{D!r} m", "center": [f"{L / 2!r} m", f"{L / 2!r} m"],
                        "initial_axes": [f"{axes[0]!r} m", f"{axes[1]!r} m"],
-                       "stiffness": "1e-1 dyn/cm", "bending_modulus": "2e-11 dyn*cm"}]}
+                       "stiffness": "1e-1 dyn/cm", "bending_modulus": "2e-11 dyn*cm",
+                       "marker_spacing": spacing}]}
 
 
 def run_ellipse_relaxation(solver: str = "lbm", schemes=("seed", "midpoint"),
-                           resolutions=(20, 40, 80), t_end: float = 1.5e-3, **_ignored) -> dict:
-    """An elliptical membrane (semi-axes 2.6 x 1.4 um) whose rest shape is the circle of equal
-    area (3.82 um; the seed's platelet moduli S = 1e-1 dyn/cm, EB = 2e-11 dyn cm) relaxes in
-    fluid at rest on a 10 um periodic box. Reported per grid: the enclosed-area drift per unit
+                           resolutions=(20, 40, 80), t_end: float = 1.5e-3,
+                           marker_spacing: float = 0.5, **_ignored) -> dict:
+    """An elliptical membrane (semi-axes 2.6 x 1.4 um) whose rest shape is a circle 0.9 times the
+    diameter of equal area (3.44 um, so the membrane stays stretched: ``RELAX_PRESTRETCH``; the
+    seed's platelet moduli S = 1e-1 dyn/cm, EB = 2e-11 dyn cm) relaxes to a circle in fluid at
+    rest on a 10 um periodic box. Reported per grid: the enclosed-area drift per unit
     time, the final radius against the circle of the initial area, the final axis ratio; the
     observed order of the radius error per scheme, and the axis ratio at ten times (t, ratio)
     per run. dt is refined with h (the explicit IB limit is proportional to h):
-    dt = 4e-8 s x 20 / n."""
+    dt = 4e-8 s x 20 / n. ``marker_spacing`` in units of h (the seed's 0.5 by default).
+
+    With markers closer than h the membrane has modes the grid cannot see: an alternation of
+    long and short edges (wavelength two markers) is filtered out by the delta kernel, so the
+    fluid does not relax it and its tension noise holds a small residual deformation (measured
+    at 40 rows and 3 ms: axis ratio 1.0066 at spacing h/2, 1.024 at h/4, 1.00002 at h).
+    ``final_axis_ratio`` reports it."""
     out = {"case": "ellipse-relaxation", "solver": solver, "t_end_s": t_end, "schemes": {}}
     for scheme in schemes:
         hs, errs, drift, ratio, walls, history = [], [], [], [], [], []
         for n in resolutions:
             h = 10e-6 / n
             dt = 4e-8 * 20 / n
-            sim = build(load_scene(_relax_scene(solver, scheme, h, dt, t_end)))
+            sim = build(load_scene(_relax_scene(solver, scheme, h, dt, t_end,
+                                                spacing=marker_spacing)))
             d0 = sim.cells.diagnostics(sim.structures.X)
             t0 = time.perf_counter()
             hist = [(0.0, float(d0["axis_ratio"][0]))]
@@ -512,8 +531,10 @@ def run_ellipse_relaxation(solver: str = "lbm", schemes=("seed", "midpoint"),
                 "observed_order": first["observed_order"],
                 "pairwise_orders": first["pairwise_orders"],
                 "parameters": {"initial_axes_m": [2.6e-6, 1.4e-6],
-                               "rest_diameter_m": 2 * math.sqrt(2.6e-6 * 1.4e-6), "box_m": 10e-6,
-                               "S_N_m": 1e-4, "EB_N_m": 2e-18}})
+                               "rest_diameter_m": RELAX_PRESTRETCH * 2 * math.sqrt(2.6e-6 * 1.4e-6),
+                               "box_m": 10e-6,
+                               "S_N_m": 1e-4, "EB_N_m": 2e-18,
+                               "marker_spacing_h": marker_spacing}})
     return out
 
 

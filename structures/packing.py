@@ -1,0 +1,108 @@
+"""Random packing of cells to a target hematocrit (the scene's ``[packing]`` table).
+
+Random sequential addition: the red cells first (largest), then the platelets; each new cell
+gets a uniform random centre (x in [0, Lx), y across the channel) and orientation from the run's
+generator and is kept if every one of its markers stays ``gap`` away from the walls and from the
+markers of every cell placed before (x periodic), and neither cell's centre lies inside the
+other. The accepted cells are returned as scene ``Cell`` entries, so the usual checks of
+``structures.cells.build_cells`` (overlap, walls, self-intersection) run on them too.
+
+The 2D hematocrit is the red cells' area fraction of the domain: n_rbc = round(Hct Lx W / A_rbc)
+with A_rbc the area of the rest outline (about 14.3 um^2 for the seed's 8 um cell, eq. 14-15).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ibframe.errors import SceneError
+from ibframe.scene import Cell
+
+from .cells import _inside
+from .shapes import place, rest_shape, signed_area
+
+
+class PackingError(SceneError):
+    """The packing could not place a cell (the message names it and the keys to change)."""
+
+
+def _outline(kind: str, spacing: float, diameter: "float | None") -> np.ndarray:
+    return rest_shape("rbc" if kind == "rbc" else "circle", spacing, diameter)
+
+
+def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
+               rng: np.random.Generator) -> list:
+    """Cells for ``scene.packing`` (a list of ``ibframe.scene.Cell``), placed around the hand-
+    listed ``scene.cells``; draws from ``rng``. Raises PackingError when a cell cannot be placed
+    in ``max_attempts`` tries (jammed, or a gap too large for the channel)."""
+    pk = scene.packing
+    gap = h if pk.gap is None else pk.gap
+    rbc = _outline("rbc", 0.5 * h, None)
+    n_rbc = int(round(pk.hematocrit * Lx * width / abs(signed_area(rbc))))
+    todo = [("rbc", None, rbc)] * n_rbc
+    if pk.platelets:
+        todo += [("platelet", pk.platelet_diameter,
+                  _outline("platelet", 0.5 * h, pk.platelet_diameter))] * pk.platelets
+    if not todo:
+        return []
+    # markers of the cells placed so far (hand-listed first), for the distance test
+    placed = []
+    for c in scene.cells:
+        kind = "rbc" if c.kind == "rbc" else "platelet"
+        R = _outline(kind, 0.5 * h, c.diameter) if c.kind != "ellipse" else None
+        if R is not None:
+            placed.append((np.array(c.center), place(R, c.center, math.radians(c.angle_deg))))
+    box = np.array([Lx, 4.0 * width + 4.0 * gap])   # periodic in x only (y never wraps)
+    shift = np.array([0.0, 2.0 * width + 2.0 * gap])
+
+    def tree():
+        if not placed:
+            return None
+        P = np.concatenate([p for _, p in placed]) + shift
+        P[:, 0] %= Lx
+        return cKDTree(P, boxsize=box)
+
+    T = tree()
+    out = []
+    for n, (kind, diam, R) in enumerate(todo):
+        r_out = float(np.max(np.hypot(R[:, 0], R[:, 1])))
+        for _attempt in range(pk.max_attempts):
+            ang = rng.uniform(0.0, 2.0 * math.pi)
+            cx = rng.uniform(0.0, Lx)
+            cy = rng.uniform(0.0, width) if not walls else rng.uniform(gap, width - gap)
+            P = place(R, (cx, cy), ang)
+            if walls and (P[:, 1].min() < gap or P[:, 1].max() > width - gap):
+                continue
+            if T is not None:
+                Q = P + shift
+                Q[:, 0] %= Lx
+                if np.isfinite(T.query(Q, k=1, distance_upper_bound=gap)[0]).any():
+                    continue
+                if any(_contains(c0, p0, cx, cy, P, r_out, Lx) for c0, p0 in placed):
+                    continue
+            placed.append((np.array([cx, cy]), P))
+            T = tree()
+            out.append(Cell(kind=kind, center=(f"{cx!r} m", f"{cy!r} m"),
+                            angle_deg=math.degrees(ang),
+                            diameter=None if diam is None else f"{diam!r} m"))
+            break
+        else:
+            raise PackingError(
+                f"packing: cell {n + 1} of {len(todo)} ({kind}) could not be placed in "
+                f"{pk.max_attempts} tries (packing.max_attempts); lower packing.hematocrit "
+                f"({pk.hematocrit:g}) or packing.gap ({gap * 1e6:.3g} um), or change "
+                f"seed ({scene.seed})")
+    return out
+
+
+def _contains(c0, P0, cx, cy, P, r_out, Lx) -> bool:
+    """Whether the new cell (centre (cx, cy), markers P) and a placed one (centre c0, markers P0)
+    hold each other's centre (only tested when they are close: |dc| < 2 r_out + 8 um)."""
+    dx = (cx - c0[0] + 0.5 * Lx) % Lx - 0.5 * Lx
+    if math.hypot(dx, cy - c0[1]) > 2.0 * r_out + 8e-6:
+        return False
+    img = P0 + np.array([cx - dx - c0[0], 0.0])     # the image of P0 next to the new cell
+    return bool(_inside(np.array([[cx, cy]]), img)[0] or _inside(c0[None, :] + [cx - dx - c0[0], 0.0],
+                                                                   P)[0])

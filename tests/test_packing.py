@@ -1,0 +1,87 @@
+"""Random packing of cells to a target hematocrit, and the run's random-number generator: the
+same scene and seed give the same cells; the generator's state travels in checkpoints."""
+import math
+
+import numpy as np
+import pytest
+
+import ibframe
+from ibframe.errors import SceneError
+
+H = 0.5e-6
+
+
+def packed(seed=1, hct=0.3, platelets=2, gap=None, attempts=None, **extra):
+    raw = {"name": "pk", "seed": seed,
+           "domain": {"length": "40 um", "width": "20 um", "h": f"{H!r} m"},
+           "fluid": {"viscosity": "1.2 cP"},
+           "time": {"dt": "1e-8 s", "duration": "1e-7 s"},
+           "packing": {"hematocrit": hct, "platelets": platelets}, **extra}
+    if gap is not None:
+        raw["packing"]["gap"] = gap
+    if attempts is not None:
+        raw["packing"]["max_attempts"] = attempts
+    return ibframe.build(ibframe.load_scene(raw))
+
+
+def test_packing_reaches_the_hematocrit_without_contacts():
+    sim = packed(hct=0.3, platelets=2, gap="0.4 um")
+    kinds = [c.kind for c in sim.scene.cells]
+    ms = sim.cells
+    rbc_area = abs(ms.areas(ms.initial_positions())[kinds.index("rbc")])
+    assert kinds.count("rbc") == round(0.3 * 40e-6 * 20e-6 / rbc_area)       # 17 cells
+    assert kinds.count("platelet") == 2
+    X = sim.structures.X
+    assert X[:, 1].min() >= 0.4e-6 and X[:, 1].max() <= 20e-6 - 0.4e-6       # gap to the walls
+    # smallest distance between markers of different cells (x periodic) >= gap
+    owner = np.repeat(np.arange(len(kinds)), np.diff(ms.offsets))
+    dx = X[:, None, 0] - X[None, :, 0]
+    dx -= 40e-6 * np.round(dx / 40e-6)
+    d = np.hypot(dx, X[:, None, 1] - X[None, :, 1])
+    d[owner[:, None] == owner[None, :]] = np.inf
+    assert d.min() >= 0.4e-6 * (1 - 1e-12)
+    hct = np.sum(np.abs(ms.areas(X))[np.array(kinds) == "rbc"]) / (40e-6 * 20e-6)
+    assert hct == pytest.approx(0.3, abs=0.5 * rbc_area / (40e-6 * 20e-6))
+
+
+def test_same_seed_same_cells_other_seed_other_cells():
+    a, b, c = packed(seed=4), packed(seed=4), packed(seed=5)
+    np.testing.assert_array_equal(a.structures.X, b.structures.X)
+    assert a.structures.X.shape != c.structures.X.shape or \
+        not np.array_equal(a.structures.X, c.structures.X)
+
+
+def test_packing_goes_around_hand_placed_cells():
+    sim = packed(hct=0.2, platelets=0,
+                 cells=[{"kind": "rbc", "center": ["20 um", "10 um"], "angle_deg": 0}])
+    assert sim.scene.cells[0].center == pytest.approx((20e-6, 10e-6))  # listed cells come first
+    assert len(sim.scene.cells) == 12
+    X, n0 = sim.structures.X, sim.cells.offsets[1]
+    d = np.hypot(X[:n0, None, 0] - X[None, n0:, 0], X[:n0, None, 1] - X[None, n0:, 1])
+    assert d.min() >= H * (1 - 1e-12)                      # the default gap, h
+
+
+def test_too_dense_packing_is_a_clear_error():
+    with pytest.raises(SceneError, match=r"could not be placed in 100 tries \(packing.max_attempts\)"):
+        packed(hct=0.58, platelets=0, gap="0.5 um", attempts=100)
+
+
+def test_checkpoint_carries_the_generator_state(tmp_path):
+    """A run that drew random numbers before its checkpoint restarts with the generator where it
+    was: the draws after the restart equal those of the uninterrupted run."""
+    extra = {"checkpoint": {"interval": "5e-8 s"}, "machine": {"threads": 1},
+             "output": {"profile_plot": False}}
+    a = packed(seed=9, **extra)
+    a.rng.random(7)                                      # a stochastic model's draws
+    a.run(progress=False, directory=tmp_path / "a")
+    after_a = a.rng.random(3)
+    b = packed(seed=9, **extra)
+    b.rng.random(7)
+    b.run(duration=6e-8, progress=False, directory=tmp_path / "b")
+    ck = sorted((tmp_path / "b").glob("pk_step*.ckpt.h5"))[-1]
+    c = packed(seed=9, **extra)                          # fresh generator: state after packing
+    fresh = np.random.default_rng(9)
+    assert c.rng.bit_generator.state != fresh.bit_generator.state  # the packing drew from it
+    c.run(progress=False, directory=tmp_path / "b", restart=ck)
+    np.testing.assert_array_equal(c.rng.random(3), after_a)
+    np.testing.assert_array_equal(c.structures.X, a.structures.X)
