@@ -294,27 +294,33 @@ def _float_array(arr):
 
 
 @intrinsic
-def _axpy4x4(typingctx, arr, p, stride, a, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
-    """arr[p + b*stride + i] += a * wy_b * wx_i for b, i in 0..3 (one vector op per row)."""
+def _axpy4x4(typingctx, arr, p, q, stride, a, c, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
+    """arr[p + b*stride + i] += a * wx_i * wy_b and arr[q + b*stride + i] += c * wx_i * wy_b for
+    b, i in 0..3: both force components of one marker. (a wx) and (c wx) are formed once as
+    vectors; each row is then one broadcast of wy_b, and per component one multiply, add and
+    store."""
     if not _float_array(arr):
         return None
     f8 = types.float64
-    sig = types.void(arr, types.intp, types.intp, f8, f8, f8, f8, f8, f8, f8, f8, f8)
+    sig = types.void(arr, types.intp, types.intp, types.intp, f8, f8, f8, f8, f8, f8, f8, f8, f8,
+                     f8)
 
     def codegen(context, builder, signature, args):
-        arrv, p, stride, a = args[:4]
+        arrv, p, q, stride, a, c = args[:6]
         data, vt, dvt, size = _vec4_setup(context, builder, signature.args[0], arrv)
-        wx = _vec4_of(builder, args[4:8])
+        wx = _vec4_of(builder, args[6:10])
+        scaled = (builder.fmul(_vec4_splat(builder, a), wx), builder.fmul(_vec4_splat(builder, c), wx))
         for b in range(4):
-            ptr = _vec4_row_ptr(builder, data, p, stride, b, vt)
-            old = builder.load(ptr, align=size)
-            if vt != dvt:
-                old = builder.fpext(old, dvt)
-            new = builder.fadd(old, builder.fmul(_vec4_splat(builder, builder.fmul(a, args[8 + b])),
-                                                 wx))
-            if vt != dvt:
-                new = builder.fptrunc(new, vt)
-            builder.store(new, ptr, align=size)
+            wyb = _vec4_splat(builder, args[10 + b])
+            for base, v in zip((p, q), scaled):
+                ptr = _vec4_row_ptr(builder, data, base, stride, b, vt)
+                old = builder.load(ptr, align=size)
+                if vt != dvt:
+                    old = builder.fpext(old, dvt)
+                new = builder.fadd(old, builder.fmul(wyb, v))
+                if vt != dvt:
+                    new = builder.fptrunc(new, vt)
+                builder.store(new, ptr, align=size)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -462,28 +468,36 @@ def _scatter_general(k, W, I, a, c, out, support, nx, ny):
 @njit(cache=True, fastmath=False)
 def _spread_runs(q0, q1, order, starts, W, I, F, out, inv_h2, support):
     """Scatter the markers of runs order[q0:q1] (one band; see :func:`spread_stencil`). A plain
-    function called per band: its loop compiles to tighter code than inside the parallel loop."""
+    function called per band: its loop compiles to tighter code than inside the parallel loop.
+
+    The hot loop does only the 4 x 4 stencils that do not wrap; the others (a stencil across the
+    x period or the periodic y seam, other kernels) go through a second loop over the same
+    runs, so that the hot loop keeps its registers (measured: 20 % faster). Rejected markers
+    (``I[0, k] < 0``) are skipped."""
     ny = out.shape[1]
     nx = out.shape[2]
+    rare = 0
     for q in range(q0, q1):
         r = order[q]
         for k in range(starts[r], starts[r + 1]):
             i0 = I[0, k]
             j0 = I[1, k]
-            a = F[k, 0] * inv_h2
-            c = F[k, 1] * inv_h2
-            if i0 < 0:
-                continue
             # the per-marker code is written out here: a numba-inlined helper taking the arrays
             # costs reference counting per marker (slower threefold)
-            if support == 4 and i0 + 4 <= nx and j0 + 4 <= ny:
-                w0, w1, w2, w3 = W[0, k], W[1, k], W[2, k], W[3, k]
-                v0, v1, v2, v3 = W[4, k], W[5, k], W[6, k], W[7, k]
+            if support == 4 and i0 >= 0 and i0 + 4 <= nx and j0 + 4 <= ny:
                 p = j0 * nx + i0
-                _axpy4x4(out, p, nx, a, w0, w1, w2, w3, v0, v1, v2, v3)
-                _axpy4x4(out, p + ny * nx, nx, c, w0, w1, w2, w3, v0, v1, v2, v3)
+                _axpy4x4(out, p, p + ny * nx, nx, F[k, 0] * inv_h2, F[k, 1] * inv_h2, W[0, k],
+                         W[1, k], W[2, k], W[3, k], W[4, k], W[5, k], W[6, k], W[7, k])
             else:
-                _scatter_general(k, W, I, a, c, out, support, nx, ny)
+                rare += 1
+    if rare:
+        for q in range(q0, q1):
+            r = order[q]
+            for k in range(starts[r], starts[r + 1]):
+                i0 = I[0, k]
+                if i0 >= 0 and not (support == 4 and i0 + 4 <= nx and I[1, k] + 4 <= ny):
+                    _scatter_general(k, W, I, F[k, 0] * inv_h2, F[k, 1] * inv_h2, out, support,
+                                     nx, ny)
 
 
 @njit(parallel=True, cache=True, fastmath=False)

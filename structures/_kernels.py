@@ -27,35 +27,42 @@ import numpy as np
 
 _JIT = dict(cache=True, error_model="numpy")   # no zero-division checks: they stop vectorising
 
-# Taylor coefficients of atan(v) = sum_n (-1)^n v^(2n+1) / (2n+1), |v| <= tan(pi/16)
-_A0, _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10, _A11 = (
-    (-1.0) ** n / (2 * n + 1) for n in range(12))
+# atan(u) = u P(u^2) on |u| <= tan(pi/8): P interpolates atan(sqrt(z))/sqrt(z) at 11 Chebyshev
+# nodes of [0, tan(pi/8)^2] (computed in 40-digit arithmetic; max error 1 ulp of atan)
+_P = (1.0, -0.3333333333332844, 0.1999999999885511, -0.14285714180976467, 0.11111106180455946,
+      -0.09090773074808414, 0.07689953496306857, -0.06640233930429408, 0.056883492268090106,
+      -0.04348052215716462, 0.021135373157693246)
+_P0, _P1, _P2, _P3, _P4, _P5, _P6, _P7, _P8, _P9, _P10 = _P
+_TAN_PI8 = math.tan(math.pi / 8)
+_QUARTER_PI = 0.25 * math.pi
 _HALF_PI = 0.5 * math.pi
 
 
 @nb.njit(inline="always", **_JIT)
 def _atan2(y, x):
-    """atan2(y, x) in (-pi, pi] without a libm call (so that loops over markers vectorise).
+    """atan2(y, x) in [-pi, pi] without a libm call (so that loops over markers vectorise).
 
-    theta = 2 atan(t), t = tan(theta/2) = y / (r + x) = (r - x) / y (the form without
-    cancellation); |t| > 1 folds by atan(t) = sign(t) pi/2 - atan(1/t); two half-angle steps
-    atan(u) = 2 atan(u / (1 + sqrt(1 + u^2))) bring |v| below tan(pi/16) = 0.199, where 12 terms
-    of the Taylor series leave < 1e-19. Measured against numpy.arctan2: <= 5 ulp
+    With lo = min(|x|, |y|), hi = max(|x|, |y|): phi0 = atan(lo / hi) in [0, pi/4], reduced to
+    pi/4 + atan((lo - hi) / (lo + hi)) when lo / hi > tan(pi/8) -- one division either way --
+    and atan(u) = u P(u^2) on |u| <= tan(pi/8) (``_P``). Then phi = pi/2 - phi0 if |y| > |x|,
+    pi - phi if x < 0, with the sign of y. Measured against numpy.arctan2: <= 3 ulp
     (tests/test_membrane.py). atan2(0, 0) = 0.
     """
-    r = math.sqrt(x * x + y * y)
-    num = y if x >= 0.0 else r - x          # t = num / den
-    den = r + x if x >= 0.0 else y
-    big = abs(num) > abs(den)               # only for x < 0, where num > 0: sign(t) = sign(y)
-    u = (-den / num) if big else num / den  # one division for both cases
-    u = u if r > 0.0 else 0.0
-    base = math.copysign(_HALF_PI, den) if big else 0.0
-    w = u / (1.0 + math.sqrt(1.0 + u * u))
-    v = w / (1.0 + math.sqrt(1.0 + w * w))
-    z = v * v
-    p = (((((((((((_A11 * z + _A10) * z + _A9) * z + _A8) * z + _A7) * z + _A6) * z + _A5) * z
-              + _A4) * z + _A3) * z + _A2) * z + _A1) * z + _A0)
-    return 2.0 * (base + 4.0 * v * p)
+    ax = abs(x)
+    ay = abs(y)
+    lo = min(ax, ay)
+    hi = max(ax, ay)
+    mid = lo > _TAN_PI8 * hi
+    num = lo - hi if mid else lo
+    den = lo + hi if mid else hi
+    u = num / den if den > 0.0 else 0.0
+    z = u * u
+    p = ((((((((((_P10 * z + _P9) * z + _P8) * z + _P7) * z + _P6) * z + _P5) * z + _P4) * z
+             + _P3) * z + _P2) * z + _P1) * z + _P0)
+    phi = (_QUARTER_PI if mid else 0.0) + u * p
+    phi = _HALF_PI - phi if ay > ax else phi
+    phi = math.pi - phi if x < 0.0 else phi
+    return math.copysign(phi, y)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -90,55 +97,86 @@ def _vertex_force(ax, ay, cx, cy, tp, tk, ia, ib, mp, mk, mq):
     return fx - gx, fy - gy
 
 
+# The loops over a ring's interior are separate functions over slices of the cell: there LLVM
+# vectorises them (4 markers per instruction); written inside the parallel loop, or with indices
+# k - 1 that numba must wrap, they stay scalar. Outputs are 1D (a store into a 2D array row
+# counts as a possible dependence).
+
+@nb.njit(**_JIT)
+def _edges(Xc, iL02, bx, by, il2, tn, law, c1, c2, Lx, iLx, n):
+    """Edge terms of edges j -> j + 1, j < n, of one cell (see :func:`_edge_terms`)."""
+    for j in range(n):
+        bx[j], by[j], il2[j], tn[j] = _edge_terms(Xc[j, 0], Xc[j, 1], Xc[j + 1, 0], Xc[j + 1, 1],
+                                                  iL02[j], law, c1, c2, Lx, iLx)
+
+
+@nb.njit(**_JIT)
+def _moments(ax, ay, bx, by, theta0, ell, m, EB, n):
+    """Bending moments m[j] = EB / ell[j] (turn(a_j, b_j) - theta0[j]), j < n."""
+    for j in range(n):
+        m[j] = EB / ell[j] * (_turn(ax[j], ay[j], bx[j], by[j]) - theta0[j])
+
+
+@nb.njit(**_JIT)
+def _vertices(ax, ay, bx, by, ta, tb, ia, ib, mp, mk, mq, fx, fy, n):
+    """Vertex forces (see :func:`_vertex_force`), j < n."""
+    for j in range(n):
+        fx[j], fy[j] = _vertex_force(ax[j], ay[j], bx[j], by[j], ta[j], tb[j], ia[j], ib[j],
+                                     mp[j], mk[j], mq[j])
+
+
 @nb.njit(parallel=True, **_JIT)
 def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, work):
     """out[k] = -dE/dX_k (N/m per depth) for all markers (energy: module docstring).
 
-    X : (N, 2) [m]; offsets : (n_cells + 1,) int64, cell c's ring is markers
+    X : (N, 2) [m], C-contiguous; offsets : (n_cells + 1,) int64, cell c's ring is markers
     offsets[c] .. offsets[c+1]-1 in order (so nxt[k] = k + 1 and prv[k] = k - 1 within a ring);
     per marker iL02 = 1 / L0^2 [1/m^2] and theta0, ell, law, c1, c2, EB as in the module
-    docstring; Lx [m] the period in x; out : (N, 2) [N/m], overwritten; work : (5, N) scratch.
+    docstring (law, c1, c2, EB are read at a cell's first marker: constant per cell); Lx [m]
+    the period in x; out : (N, 2) [N/m], overwritten; work : (7, N) scratch.
 
     Parallel over cells, three passes per cell (no races: a cell writes only its own entries):
     (1) per edge k -> k+1 its vector b_k, 1/|b_k|^2 and T_k/|b_k|; (2) per vertex the bending
     moment m_k = EB/ell_k (theta_k - theta0_k), theta_k the turning angle from b_{k-1} to b_k;
     (3) per marker the gather
         F_k = T_k t_k - T_{k-1} t_{k-1} - [m_{k-1} pa - m_k (pa + pb) + m_{k+1} pb],
-    pa = perp(b_{k-1})/|b_{k-1}|^2, pb = perp(b_k)/|b_k|^2. Loops over a ring's interior have
-    unit stride (the ring's wrap-around is done apart), so LLVM vectorises them.
+    pa = perp(b_{k-1})/|b_{k-1}|^2, pb = perp(b_k)/|b_k|^2. The interior of each pass is a
+    vectorised loop (``_edges``, ``_moments``, ``_vertices``); the ring's wrap-around is done apart.
     """
-    bx = work[0]
-    by = work[1]
-    il2 = work[2]
-    tn = work[3]
-    m = work[4]
     iLx = 1.0 / Lx
     for c in nb.prange(offsets.shape[0] - 1):
         s = offsets[c]
         e = offsets[c + 1]
-        if e - s < 3:
+        n = e - s
+        if n < 3:
             for k in range(s, e):
                 out[k, 0] = 0.0
                 out[k, 1] = 0.0
             continue
-        for k in range(s, e - 1):
-            bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[k + 1, 0], X[k + 1, 1],
-                                                      iL02[k], law[k], c1[k], c2[k], Lx, iLx)
-        k = e - 1
-        bx[k], by[k], il2[k], tn[k] = _edge_terms(X[k, 0], X[k, 1], X[s, 0], X[s, 1], iL02[k],
-                                                  law[k], c1[k], c2[k], Lx, iLx)
-        m[s] = EB[s] / ell[s] * (_turn(bx[e - 1], by[e - 1], bx[s], by[s]) - theta0[s])
-        for k in range(s + 1, e):
-            m[k] = EB[k] / ell[k] * (_turn(bx[k - 1], by[k - 1], bx[k], by[k]) - theta0[k])
-        out[s, 0], out[s, 1] = _vertex_force(bx[e - 1], by[e - 1], bx[s], by[s], tn[e - 1],
-                                             tn[s], il2[e - 1], il2[s], m[e - 1], m[s], m[s + 1])
-        for k in range(s + 1, e - 1):
-            out[k, 0], out[k, 1] = _vertex_force(bx[k - 1], by[k - 1], bx[k], by[k], tn[k - 1],
-                                                 tn[k], il2[k - 1], il2[k], m[k - 1], m[k],
-                                                 m[k + 1])
-        k = e - 1
-        out[k, 0], out[k, 1] = _vertex_force(bx[k - 1], by[k - 1], bx[k], by[k], tn[k - 1], tn[k],
-                                             il2[k - 1], il2[k], m[k - 1], m[k], m[s])
+        Xc = X[s:e]
+        bx = work[0, s:e]
+        by = work[1, s:e]
+        il2 = work[2, s:e]
+        tn = work[3, s:e]
+        m = work[4, s:e]
+        fx = work[5, s:e]
+        fy = work[6, s:e]
+        lw, a1, a2, eb = law[s], c1[s], c2[s], EB[s]
+        _edges(Xc, iL02[s:e], bx, by, il2, tn, lw, a1, a2, Lx, iLx, n - 1)
+        j = n - 1
+        bx[j], by[j], il2[j], tn[j] = _edge_terms(Xc[j, 0], Xc[j, 1], Xc[0, 0], Xc[0, 1],
+                                                  iL02[s + j], lw, a1, a2, Lx, iLx)
+        m[0] = eb / ell[s] * (_turn(bx[j], by[j], bx[0], by[0]) - theta0[s])
+        _moments(bx[:j], by[:j], bx[1:], by[1:], theta0[s + 1:e], ell[s + 1:e], m[1:], eb, j)
+        fx[0], fy[0] = _vertex_force(bx[j], by[j], bx[0], by[0], tn[j], tn[0], il2[j], il2[0],
+                                     m[j], m[0], m[1])
+        _vertices(bx[:j - 1], by[:j - 1], bx[1:j], by[1:j], tn[:j - 1], tn[1:j], il2[:j - 1],
+                  il2[1:j], m[:j - 1], m[1:j], m[2:], fx[1:j], fy[1:j], j - 1)
+        fx[j], fy[j] = _vertex_force(bx[j - 1], by[j - 1], bx[j], by[j], tn[j - 1], tn[j],
+                                     il2[j - 1], il2[j], m[j - 1], m[j], m[0])
+        for k in range(n):
+            out[s + k, 0] = fx[k]
+            out[s + k, 1] = fy[k]
 
 
 def _min_image(d, Lx):

@@ -114,7 +114,7 @@ class MembraneSet:
         self._X0 = np.concatenate(X0) if X0 else np.zeros((0, 2))
         self._X0[:, 0] = np.mod(self._X0[:, 0], self.Lx)
         self._F = np.zeros_like(self._X0)
-        self._work = np.empty((5, len(self._X0)))
+        self._work = np.empty((7, len(self._X0)))
         self._iL02 = 1.0 / self.L0 ** 2         # rest lengths are fixed
 
     @property

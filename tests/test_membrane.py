@@ -157,7 +157,7 @@ def test_libm_free_atan2_matches_numpy():
     run(y, x, out)
     ref = np.arctan2(y, x)
     ulp = np.abs(out - ref) / np.spacing(np.maximum(np.abs(ref), 1e-300))
-    assert np.max(ulp) <= 8.0
+    assert np.max(ulp) <= 4.0          # measured: 3 (2e6 samples)
     assert out[1] == pytest.approx(math.pi, abs=1e-15)
 
 
