@@ -212,7 +212,7 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--time", type=float, help="end time in units of W^2/nu")
     v.add_argument("--precision", choices=["float64", "float32"])
     v.add_argument("--t-end", type=float, help="end time [s] of ellipse-relaxation "
-                   "(default 1.5e-3)")
+                   "(default 3e-3)")
     v.add_argument("--marker-spacing", type=float, help="membrane marker spacing in units of h "
                    "for ellipse-relaxation (default 0.5, the seed's rule)")
     v.set_defaults(func=_cmd_validate)

@@ -479,7 +479,7 @@ def _relax_scene(solver, scheme, h, dt, t_end, L=10e-6, axes=(2.6e-6, 1.4e-6), s
 
 
 def run_ellipse_relaxation(solver: str = "lbm", schemes=("seed", "midpoint"),
-                           resolutions=(20, 40, 80), t_end: float = 1.5e-3,
+                           resolutions=(20, 40, 80), t_end: float = 3e-3,
                            marker_spacing: float = 0.5, **_ignored) -> dict:
     """An elliptical membrane (semi-axes 2.6 x 1.4 um) whose rest shape is a circle 0.9 times the
     diameter of equal area (3.44 um, so the membrane stays stretched: ``RELAX_PRESTRETCH``; the
