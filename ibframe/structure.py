@@ -53,7 +53,10 @@ class StructureSet:
         return slice(self.offsets[i], self.offsets[i + 1])
 
     def forces(self, X: np.ndarray, t: float) -> np.ndarray:
-        """(N, 2) forces of all structures at positions X [m] and time t [s], in N/m."""
+        """(N, 2) forces of all structures at positions X [m] and time t [s], in N/m (a buffer
+        reused by the next call)."""
+        if len(self.structures) == 1:        # no copy into the set's buffer (38,780 markers:
+            return self.structures[0].forces(X, t)   # 0.04 ms a step)
         for i, s in enumerate(self.structures):
             sl = self.slice(i)
             self._F[sl] = s.forces(X[sl], t)
