@@ -127,3 +127,13 @@ def test_cli_bad_input_exit_2_one_line_nothing_written(tmp_path, override, words
     for w in words:
         assert w in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["poiseuille.toml", "rbc_shear.toml", "whole_blood_40.toml"])
+def test_example_scenes_validate(name):
+    """Every shipped example is a valid scene (the whole-blood one at the seed's lattice)."""
+    from ibframe.scene import grid_shape, load_scene
+    from tests.conftest import EXAMPLES
+    sc = load_scene(EXAMPLES / name)
+    if name == "whole_blood_40.toml":
+        assert grid_shape(sc.domain) == (700, 350) and sc.packing.hematocrit == 0.4
