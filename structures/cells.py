@@ -88,16 +88,17 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
             raise CellError(f"{_label(i, c)}: cells[{i}].center: outside the domain "
                             f"[0, {Lx * 1e6:.4g}) x [0, {width * 1e6:.4g}] um")
         polys.append(Xi)
-    # overlaps (with the periodic images in x), bounding boxes first
+    # overlaps (with the periodic images in x, and in y without walls), bounding boxes first
     lo = np.array([P.min(axis=0) for P in polys]).reshape(-1, 2)
     hi = np.array([P.max(axis=0) for P in polys]).reshape(-1, 2)
+    shifts = [(sx, sy) for sx in (-Lx, 0.0, Lx) for sy in ((0.0,) if walls else (-width, 0.0, width))]
     for i in range(len(polys)):
         for j in range(i):
-            for shift in (-Lx, 0.0, Lx):
-                if (lo[i, 0] > hi[j, 0] + shift or hi[i, 0] < lo[j, 0] + shift
-                        or lo[i, 1] > hi[j, 1] or hi[i, 1] < lo[j, 1]):
+            for sx, sy in shifts:
+                if (lo[i, 0] > hi[j, 0] + sx or hi[i, 0] < lo[j, 0] + sx
+                        or lo[i, 1] > hi[j, 1] + sy or hi[i, 1] < lo[j, 1] + sy):
                     continue
-                Pj = polys[j] + np.array([shift, 0.0])
+                Pj = polys[j] + np.array([sx, sy])
                 if np.any(_inside(polys[i], Pj)) or np.any(_inside(Pj, polys[i])):
                     raise CellError(f"{_label(i, scene.cells[i])}: overlaps cells[{j}] "
                                     f"({scene.cells[j].kind}); move cells[{i}].center")

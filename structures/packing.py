@@ -54,15 +54,20 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
         R = _outline(kind, 0.5 * h, c.diameter) if c.kind != "ellipse" else None
         if R is not None:
             placed.append((np.array(c.center), place(R, c.center, math.radians(c.angle_deg))))
-    box = np.array([Lx, 4.0 * width + 4.0 * gap])   # periodic in x only (y never wraps)
-    shift = np.array([0.0, 2.0 * width + 2.0 * gap])
+    # distances with the periodic images: x always, y without walls (with walls y never wraps:
+    # the tree's y period is then far larger than the channel)
+    Ly = width if not walls else 4.0 * width + 4.0 * gap
+    box = np.array([Lx, Ly])
+    shift = np.array([0.0, 0.0 if not walls else 2.0 * width + 2.0 * gap])
+
+    def wrapped(P):
+        Q = P + shift
+        return np.mod(Q, box)
 
     def tree():
         if not placed:
             return None
-        P = np.concatenate([p for _, p in placed]) + shift
-        P[:, 0] %= Lx
-        return cKDTree(P, boxsize=box)
+        return cKDTree(wrapped(np.concatenate([p for _, p in placed])), boxsize=box)
 
     T = tree()
     out = []
@@ -76,11 +81,10 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
             if walls and (P[:, 1].min() < gap or P[:, 1].max() > width - gap):
                 continue
             if T is not None:
-                Q = P + shift
-                Q[:, 0] %= Lx
-                if np.isfinite(T.query(Q, k=1, distance_upper_bound=gap)[0]).any():
+                if np.isfinite(T.query(wrapped(P), k=1, distance_upper_bound=gap)[0]).any():
                     continue
-                if any(_contains(c0, p0, cx, cy, P, r_out, Lx) for c0, p0 in placed):
+                Ly_c = None if walls else width
+                if any(_contains(c0, p0, cx, cy, P, r_out, Lx, Ly_c) for c0, p0 in placed):
                     continue
             placed.append((np.array([cx, cy]), P))
             T = tree()
@@ -97,12 +101,14 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
     return out
 
 
-def _contains(c0, P0, cx, cy, P, r_out, Lx) -> bool:
+def _contains(c0, P0, cx, cy, P, r_out, Lx, Ly=None) -> bool:
     """Whether the new cell (centre (cx, cy), markers P) and a placed one (centre c0, markers P0)
-    hold each other's centre (only tested when they are close: |dc| < 2 r_out + 8 um)."""
+    hold each other's centre, with the placed cell's nearest periodic image (x; y too when Ly is
+    given). Only tested when they are close: |dc| < 2 r_out + 8 um."""
     dx = (cx - c0[0] + 0.5 * Lx) % Lx - 0.5 * Lx
-    if math.hypot(dx, cy - c0[1]) > 2.0 * r_out + 8e-6:
+    dy = cy - c0[1] if Ly is None else (cy - c0[1] + 0.5 * Ly) % Ly - 0.5 * Ly
+    if math.hypot(dx, dy) > 2.0 * r_out + 8e-6:
         return False
-    img = P0 + np.array([cx - dx - c0[0], 0.0])     # the image of P0 next to the new cell
-    return bool(_inside(np.array([[cx, cy]]), img)[0] or _inside(c0[None, :] + [cx - dx - c0[0], 0.0],
-                                                                   P)[0])
+    move = np.array([cx - dx - c0[0], cy - dy - c0[1]])   # to the image next to the new cell
+    return bool(_inside(np.array([[cx, cy]]), P0 + move)[0]
+                or _inside((c0 + move)[None, :], P)[0])

@@ -52,6 +52,16 @@ def test_cells_across_the_periodic_boundary_overlap():
                                                 RBC | {"center": ["19 um", "10 um"]}])))
 
 
+def test_cells_across_the_periodic_y_seam_overlap():
+    raw = scene([RBC | {"center": ["10 um", "0.5 um"], "angle_deg": 90},
+                 RBC | {"center": ["10 um", "19 um"], "angle_deg": 90}],
+                domain={"y_boundary": "periodic"}, flow={"drive": "none"})
+    for k in ("top_wall_velocity", "bottom_wall_velocity"):
+        raw["flow"].pop(k)
+    with pytest.raises(ibframe.SceneError, match=r"cells\[1\].*overlaps cells\[0\]"):
+        ibframe.build(ibframe.load_scene(raw))
+
+
 def test_run_writes_cells_and_markers(tmp_path):
     sim = ibframe.build(ibframe.load_scene(scene([RBC, PLT], output={"interval": "1e-7 s"})))
     sim.run(progress=False, directory=tmp_path)

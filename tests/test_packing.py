@@ -85,3 +85,17 @@ def test_checkpoint_carries_the_generator_state(tmp_path):
     c.run(progress=False, directory=tmp_path / "b", restart=ck)
     np.testing.assert_array_equal(c.rng.random(3), after_a)
     np.testing.assert_array_equal(c.structures.X, a.structures.X)
+
+
+def test_packing_in_a_periodic_box_keeps_the_gap_across_both_seams():
+    sim = packed(seed=2, hct=0.35, platelets=0, gap="0.4 um",
+                 domain={"length": "30 um", "width": "30 um", "h": f"{H!r} m",
+                         "y_boundary": "periodic"})
+    X, owner = sim.structures.X, np.repeat(np.arange(len(sim.scene.cells)),
+                                             np.diff(sim.cells.offsets))
+    d = [X[:, None, i] - X[None, :, i] for i in range(2)]
+    d = [v - 30e-6 * np.round(v / 30e-6) for v in d]          # minimum image in x and y
+    r = np.hypot(*d)
+    r[owner[:, None] == owner[None, :]] = np.inf
+    assert len(sim.scene.cells) == round(0.35 * 900e-12 / abs(sim.cells.areas(X)[0]))
+    assert r.min() >= 0.4e-6 * (1 - 1e-12)

@@ -1,0 +1,64 @@
+"""The ellipse-relaxation case (an elliptical membrane relaxing to a circle in fluid at rest) on
+both solvers: radius error against grid spacing and against wall-clock time (the speed-accuracy
+chart of the membrane coupling), for the seed's marker spacing h/2 and for spacing h.
+
+    python validation/ellipse_lbm_vs_fftns.py [--out results/validation] [--from DIR]
+
+Runs ``ibframe.validation_cases.run_ellipse_relaxation`` (20 / 40 / 80 points across, 3 ms;
+about 4 min for the LBM and 28 min for the FFT solver on the 2-core machine) and writes one
+JSON per run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
+``ellipse_<solver>_<spacing>.json``).
+"""
+import argparse
+import json
+from pathlib import Path
+
+from ibframe.plots import _plt
+from ibframe.validation_cases import run_ellipse_relaxation
+
+RUNS = [(s, m) for s in ("lbm", "fftns") for m in (0.5, 1.0)]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default="results/validation")
+    ap.add_argument("--from", dest="src", help="folder with the JSONs of an earlier run")
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = {}
+    for solver, spacing in RUNS:
+        name = f"ellipse_{solver}_{spacing}.json"
+        if a.src:
+            r = json.loads((Path(a.src) / name).read_text())
+        else:
+            r = run_ellipse_relaxation(solver, schemes=("seed",), marker_spacing=spacing)
+            (out / name).write_text(json.dumps(r, indent=1, default=float))
+        data[(solver, spacing)] = r
+        s = r["schemes"]["seed"]
+        print(f"{solver:6s} spacing {spacing:.1f} h: radius error "
+              + " ".join(f"{e:.2e}" for e in s["radius_error"])
+              + "  orders " + " ".join(f"{o:.2f}" for o in s["pairwise_orders"])
+              + "  wall " + " ".join(f"{w:.0f}s" for w in s["wall_seconds"]))
+    plt = _plt()
+    for xkey, fname, xlabel in (("h", "ellipse_error_vs_h.png", "h [um]"),
+                                ("wall_seconds", "ellipse_error_vs_time.png",
+                                 "wall time of the run [s]")):
+        fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
+        for (solver, spacing), r in data.items():
+            s = r["schemes"]["seed"]
+            x = [v * (1e6 if xkey == "h" else 1) for v in s[xkey]]
+            ax.loglog(x, s["radius_error"], "o-" if solver == "lbm" else "s--",
+                      label=f"{solver}, markers {spacing:g} h apart")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("final radius vs equal-area circle")
+        ax.set_title("ellipse relaxation, 3 ms (seed scheme)", fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(frameon=False, fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / fname)
+        print(f"wrote {out / fname}")
+
+
+if __name__ == "__main__":
+    main()
