@@ -42,9 +42,8 @@ class SeedScheme:
         F = structures.forces(X, solver.t)
         f = coupling.spread(X, F, stencil=st)
         solver.step(f, want_velocity=True)
-        U = coupling.interpolate(solver.velocity(), X, stencil=st)
-        structures.U = U
-        structures.X = coupling.advance(X, U, solver.dt)
+        structures.U, structures.X = coupling.interpolate_advance(solver.velocity(), X,
+                                                                  solver.dt, st)
 
 
 @register_scheme("midpoint")
