@@ -84,7 +84,6 @@ __all__ = [
     "spread_stencil",
     "interpolate_stencil",
     "advance_markers",
-    "interpolate_advance",
     "spread",
     "interpolate",
     "spread_reference",
@@ -638,21 +637,12 @@ def _gather_general(k, W, I, u, support, nx, ny, out):
     out[k, 1] = uy
 
 
-@njit(inline="always", cache=True, fastmath=False)
-def _wrap_x(x, Lx):
-    """x wrapped into [0, Lx)."""
-    r = x - Lx * math.floor(x / Lx)
-    if r >= Lx:
-        r -= Lx
-    if r < 0.0:
-        r += Lx
-    return r
-
-
 @njit(parallel=True, cache=True, fastmath=False)
-def _gather(W, I, u, support, out, X, dt, Lx, Xout, move):
-    """The gather of :func:`interpolate_stencil`; with ``move`` also Xout = X + dt out (x wrapped
-    into [0, Lx)) in the same pass (:func:`interpolate_advance`)."""
+def interpolate_stencil(W, I, u, support, out):
+    """Gather ``out[k, c] = sum u[c, j, i] W[support + b, k] W[a, k]`` over k's stencil
+    (Crowl & Fogelson 2010, eq. 9). u : (2, ny, nx) C-contiguous float64 or float32 [m/s];
+    out : (N, 2) float64, overwritten (0 for markers :func:`stencil` rejected). Parallel over
+    markers, accumulation in float64."""
     n = out.shape[0]
     ny = u.shape[1]
     nx = u.shape[2]
@@ -670,27 +660,6 @@ def _gather(W, I, u, support, out, X, dt, Lx, Xout, move):
             out[k, 1] = _dot4x4(u, p + ny * nx, nx, w0, w1, w2, w3, v0, v1, v2, v3)
         else:
             _gather_general(k, W, I, u, support, nx, ny, out)
-        if move:
-            Xout[k, 0] = _wrap_x(X[k, 0] + dt * out[k, 0], Lx)
-            Xout[k, 1] = X[k, 1] + dt * out[k, 1]
-
-
-_NO_X = np.zeros((0, 2))
-
-
-def interpolate_stencil(W, I, u, support, out):
-    """Gather ``out[k, c] = sum u[c, j, i] W[support + b, k] W[a, k]`` over k's stencil
-    (Crowl & Fogelson 2010, eq. 9). u : (2, ny, nx) C-contiguous float64 or float32 [m/s];
-    out : (N, 2) float64, overwritten (0 for markers :func:`stencil` rejected). Parallel over
-    markers, accumulation in float64."""
-    _gather(W, I, u, support, out, _NO_X, 0.0, 1.0, _NO_X, False)
-
-
-def interpolate_advance(W, I, u, support, X, dt, Lx, U, Xout):
-    """:func:`interpolate_stencil` into U (N, 2) [m/s] and, in the same pass, the explicit marker
-    update Xout = X + dt U with x wrapped into [0, Lx) (Crowl & Fogelson 2010, section 2.3);
-    X, Xout : (N, 2) float64 [m], Xout may be X (each marker reads its own entries only)."""
-    _gather(W, I, u, support, U, X, dt, Lx, Xout, True)
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -699,7 +668,13 @@ def advance_markers(X, U, dt, Lx, out):
     section 2.3: X^{n+1} = X^n + dt U). X, U, out : (N, 2) float64 [m], [m/s], [m]; out may be X.
     """
     for k in prange(X.shape[0]):
-        out[k, 0] = _wrap_x(X[k, 0] + dt * U[k, 0], Lx)
+        x = X[k, 0] + dt * U[k, 0]
+        r = x - Lx * math.floor(x / Lx)
+        if r >= Lx:
+            r -= Lx
+        if r < 0.0:
+            r += Lx
+        out[k, 0] = r
         out[k, 1] = X[k, 1] + dt * U[k, 1]
 
 

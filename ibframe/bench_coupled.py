@@ -4,8 +4,7 @@
 (the seed's Table I membranes, markers at h/2: ~38,600 markers), dt = 2e-8 s, the seed's IB
 scheme. Times the whole step and its parts on the same state: membrane forces, the delta
 stencils (computed once per step, shared by spreading and interpolation), spreading,
-interpolation with the marker update (one pass), and the fluid step (with the IB force; and
-without, for reference).
+interpolation, and the fluid step (with the IB force; and without, for reference).
 """
 from __future__ import annotations
 
@@ -75,8 +74,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     f = f.copy()
     t_fluid = _timeit(lambda: S.step(f, want_velocity=True), k)
     u = S.velocity()
-    Xn = np.empty_like(X)     # interpolation and the marker update are one pass in the step
-    t_interp = _timeit(lambda: C.interpolate_advance(u, X, S.dt, sten, out_X=Xn), k)
+    t_interp = _timeit(lambda: C.interpolate(u, X, stencil=sten), k)
     t_fluid_only = _timeit(lambda: S.step(None, want_velocity=False), k)
     ib = t_force + t_stencil + t_spread + t_interp
     g = S.ib_grid

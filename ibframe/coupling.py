@@ -84,25 +84,6 @@ class IBCoupling:
                                  self.grid.period_x, out)
         return out
 
-    def interpolate_advance(self, u: np.ndarray, X: np.ndarray, dt: float, stencil: Stencil,
-                            out_X: "np.ndarray | None" = None) -> "tuple[np.ndarray, np.ndarray]":
-        """:meth:`interpolate` and :meth:`advance` in one pass over the markers: returns
-        (U, X + dt U) [m/s], [m], x wrapped. ``stencil`` : the stencils of X."""
-        X = np.ascontiguousarray(X, dtype=np.float64)
-        u = self._checked_velocity(u)
-        U = np.empty((stencil.n, 2), dtype=np.float64)
-        out_X = np.empty_like(X) if out_X is None else out_X
-        if stencil.n:
-            _kernels.interpolate_advance(stencil.W, stencil.I, u, self.delta.support, X, float(dt),
-                                         self.grid.period_x, U, out_X)
-        return U, out_X
-
-    def _checked_velocity(self, u: np.ndarray) -> np.ndarray:
-        u = np.ascontiguousarray(u)
-        if u.shape != (2,) + self.grid.shape:
-            raise ValueError(f"u must have shape {(2,) + self.grid.shape}, got {u.shape}")
-        return u
-
     def spread(self, X: np.ndarray, F: np.ndarray, out: "np.ndarray | None" = None,
                stencil: "Stencil | None" = None) -> np.ndarray:
         """Eulerian force density of marker forces.
@@ -136,7 +117,9 @@ class IBCoupling:
         and checked here if omitted. Returns (N, 2) [m/s].
         """
         st = self.stencil(X) if stencil is None else stencil
-        u = self._checked_velocity(u)
+        u = np.ascontiguousarray(u)
+        if u.shape != (2,) + self.grid.shape:
+            raise ValueError(f"u must have shape {(2,) + self.grid.shape}, got {u.shape}")
         if out is None:
             out = np.empty((st.n, 2), dtype=np.float64)
         if st.n:

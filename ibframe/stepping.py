@@ -42,8 +42,9 @@ class SeedScheme:
         F = structures.forces(X, solver.t)
         f = coupling.spread(X, F, stencil=st)
         solver.step(f, want_velocity=True)
-        structures.U, structures.X = coupling.interpolate_advance(solver.velocity(), X,
-                                                                  solver.dt, st)
+        U = coupling.interpolate(solver.velocity(), X, stencil=st)
+        structures.U = U
+        structures.X = coupling.advance(X, U, solver.dt)
 
 
 @register_scheme("midpoint")

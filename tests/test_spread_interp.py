@@ -455,23 +455,3 @@ def test_advance_markers_matches_numpy():
     exp[:, 0] = np.mod(exp[:, 0], Lx)
     np.testing.assert_allclose(out, exp, rtol=0, atol=1e-15)
     assert np.all((out[:, 0] >= 0) & (out[:, 0] < Lx))
-
-
-def test_interpolate_advance_equals_interpolate_then_advance():
-    """The fused gather + marker update (the seed scheme's last two steps) gives the same bits as
-    the two separate passes, across the x period too."""
-    kernel = DELTA_KERNELS["cosine4"]
-    ny, nx = 40, 30
-    rng = np.random.default_rng(17_000)
-    X = _markers(rng, kernel, 800, ny, nx, False)
-    u = rng.normal(size=(2, ny, nx))
-    W, I, band = K.stencil_buffers(len(X), 4)
-    assert K.stencil(X, H, X0, Y0, 0, 4, False, nx, ny, W, I, band) == -1
-    U1 = np.empty_like(X)
-    K.interpolate_stencil(W, I, u, 4, U1)
-    X1 = np.empty_like(X)
-    K.advance_markers(X, U1, 0.7 * H, nx * H, X1)
-    U2, X2 = np.empty_like(X), np.empty_like(X)
-    K.interpolate_advance(W, I, u, 4, X, 0.7 * H, nx * H, U2, X2)
-    assert np.array_equal(U1, U2) and np.array_equal(X1, X2)
-    assert np.any(I[0] + 4 > nx)                      # some stencils wrap in x
