@@ -4,9 +4,9 @@ chart of the membrane coupling), for the seed's marker spacing h/2 and for spaci
 
     python validation/ellipse_lbm_vs_fftns.py [--out results/validation] [--from DIR]
 
-Runs ``ibframe.validation_cases.run_ellipse_relaxation`` (20 / 40 / 80 points across, 3 ms;
-about 4 min for the LBM and 28 min for the FFT solver on the 2-core machine) and writes one
-JSON per run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
+Runs ``ibframe.validation_cases.run_ellipse_relaxation`` (seed scheme, 20 / 40 / 80 points
+across, 3 ms; 4.5 min in all on the 2-core machine, nothing else running: the chart's wall times
+are only fair on a quiet machine) and writes one JSON per run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
 ``ellipse_<solver>_<spacing>.json``).
 """
 import argparse
@@ -51,6 +51,7 @@ def main():
             ax.loglog(x, s["radius_error"], "o-" if solver == "lbm" else "s--",
                       label=f"{solver}, markers {spacing:g} h apart")
         ax.set_xlabel(xlabel)
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
         ax.set_ylabel("final radius vs equal-area circle")
         ax.set_title("ellipse relaxation, 3 ms (seed scheme)", fontsize=10)
         ax.grid(alpha=0.3, which="both")
