@@ -287,7 +287,8 @@ class Packing:
     platelet_diameter: Quantity("length", gt=0) = 2e-6
     """Platelet diameter (default 2 um)."""
     gap: Optional[Quantity("length", ge=0)] = None
-    """Smallest distance between two cells' markers, and from a cell to a wall (default: h)."""
+    """Smallest distance between two cells' markers (at least the largest marker spacing, so that
+    outlines cannot cross unseen) and from a cell to a wall (at least h/2); default h."""
     max_attempts: Number(ge=1, integer=True) = 20000
     """Tries per cell before the packing gives up with an error naming the cell."""
 

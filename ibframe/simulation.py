@@ -18,7 +18,7 @@ from .coupling import IBCoupling
 from .errors import IbframeWarning, SceneError, SimulationError
 from .flow import analytic_ux
 from .registry import get_solver, get_structure
-from .scene import Scene, grid_shape as scene_grid_shape, scene_to_json
+from .scene import Scene, grid_shape as scene_grid_shape, scene_from_dict, scene_to_json
 from .stepping import get_scheme
 from .structure import StructureSet
 
@@ -80,7 +80,10 @@ class Simulation:
             packed = get_structure("cell_packing")(scene, g.h, nx_ * g.h,
                                                    scene.domain.y_boundary == "walls", ny_ * g.h,
                                                    self.rng)
-            scene = self.scene = dataclasses.replace(scene, cells=scene.cells + tuple(packed))
+            # the packed cells join [[cells]] and the [packing] table is emptied, so the scene
+            # saved in outputs and checkpoints reruns the same cells without packing again
+            scene = self.scene = dataclasses.replace(scene, cells=scene.cells + tuple(packed),
+                                                     packing=type(scene.packing)())
         self.cells = None
         if scene.cells:
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h,
@@ -237,6 +240,10 @@ class Simulation:
         from .checkpoint import load_checkpoint
         ck = load_checkpoint(path)
         mine, theirs = json.loads(scene_to_json(self.scene)), json.loads(ck["scene"])
+        try:            # a checkpoint written before a scene key was added: fill its default
+            theirs = json.loads(scene_to_json(scene_from_dict(theirs)))
+        except SceneError:
+            pass
         for d in (mine, theirs):
             for k in ("output", "machine", "checkpoint"):
                 d.pop(k, None)

@@ -54,6 +54,17 @@ def _inside(P, poly):
     return np.sum(cond & (x < xint), axis=1) % 2 == 1
 
 
+def initial_outline(c, p) -> "tuple[np.ndarray, np.ndarray, bool]":
+    """(rest polygon, initial markers (N, 2) [m], whether they differ from the placed rest shape)
+    of scene cell ``c`` with parameters ``p`` (:func:`cell_params`): an ``initial_axes`` cell
+    starts as that ellipse, resampled to the rest shape's marker count."""
+    R = p.rest_polygon()
+    if c.initial_axes is not None:
+        x, y = ellipse_curve(*c.initial_axes)
+        return R, place(_resample_closed(x, y, len(R)), p.center, p.angle), True
+    return R, place(R, p.center, p.angle), False
+
+
 def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> MembraneSet:
     """A MembraneSet for ``scene.cells``; raises CellError naming the cell for an impossible
     set-up (self-intersecting rest shape, outside the domain, through a wall, overlapping)."""
@@ -61,17 +72,10 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
     initial = []
     polys = []
     for i, (c, p) in enumerate(zip(scene.cells, params)):
-        R = p.rest_polygon()
+        R, Xi, moved = initial_outline(c, p)
         if self_intersects(R):
             raise CellError(f"{_label(i, c)}: the rest shape intersects itself")
-        if c.initial_axes is not None:
-            x, y = ellipse_curve(*c.initial_axes)
-            E = _resample_closed(x, y, len(R))
-            Xi = place(E, p.center, p.angle)
-            initial.append(Xi)
-        else:
-            Xi = place(R, p.center, p.angle)
-            initial.append(None)
+        initial.append(Xi if moved else None)
         ys = Xi[:, 1]
         if walls and ys.max() - ys.min() > width:
             raise CellError(f"{_label(i, c)}: the cell is {(ys.max() - ys.min()) * 1e6:.4g} um "

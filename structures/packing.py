@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from ibframe.errors import SceneError
 from ibframe.scene import Cell
 
-from .cells import _inside
+from .cells import _inside, cell_params, initial_outline
 from .shapes import place, rest_shape, signed_area
 
 
@@ -35,10 +35,17 @@ def _outline(kind: str, spacing: float, diameter: "float | None") -> np.ndarray:
 def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
                rng: np.random.Generator) -> list:
     """Cells for ``scene.packing`` (a list of ``ibframe.scene.Cell``), placed around the hand-
-    listed ``scene.cells``; draws from ``rng``. Raises PackingError when a cell cannot be placed
-    in ``max_attempts`` tries (jammed, or a gap too large for the channel)."""
+    listed ``scene.cells`` (at their initial outlines); draws from ``rng``. Raises PackingError
+    when a cell cannot be placed in ``max_attempts`` tries (jammed, or a gap too large).
+
+    Two outlines whose markers are all at least their marker spacing apart cannot cross (a
+    crossing point lies within half a spacing of a marker of each), so the marker distance kept
+    is ``max(gap, largest marker spacing)``; from a wall it is ``max(gap, h/2)``, the bound
+    :func:`structures.cells.build_cells` checks."""
     pk = scene.packing
-    gap = h if pk.gap is None else pk.gap
+    params = cell_params(scene, h)
+    gap = max(h if pk.gap is None else pk.gap, 0.5 * h, *(p.spacing for p in params))
+    wall_gap = max(h if pk.gap is None else pk.gap, 0.5 * h)
     rbc = _outline("rbc", 0.5 * h, None)
     n_rbc = int(round(pk.hematocrit * Lx * width / abs(signed_area(rbc))))
     todo = [("rbc", None, rbc)] * n_rbc
@@ -47,13 +54,13 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
                   _outline("platelet", 0.5 * h, pk.platelet_diameter))] * pk.platelets
     if not todo:
         return []
-    # markers of the cells placed so far (hand-listed first), for the distance test
+    # the cells placed so far (hand-listed first, at their initial outlines): centre, markers,
+    # largest distance of a marker from the centre
     placed = []
-    for c in scene.cells:
-        kind = "rbc" if c.kind == "rbc" else "platelet"
-        R = _outline(kind, 0.5 * h, c.diameter) if c.kind != "ellipse" else None
-        if R is not None:
-            placed.append((np.array(c.center), place(R, c.center, math.radians(c.angle_deg))))
+    for c, p in zip(scene.cells, params):
+        P = initial_outline(c, p)[1]
+        c0 = np.asarray(p.center, dtype=float)
+        placed.append((c0, P, float(np.max(np.hypot(*(P - c0).T)))))
     # distances with the periodic images: x always, y without walls (with walls y never wraps:
     # the tree's y period is then far larger than the channel)
     Ly = width if not walls else 4.0 * width + 4.0 * gap
@@ -67,7 +74,7 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
     def tree():
         if not placed:
             return None
-        return cKDTree(wrapped(np.concatenate([p for _, p in placed])), boxsize=box)
+        return cKDTree(wrapped(np.concatenate([p for _, p, _ in placed])), boxsize=box)
 
     T = tree()
     out = []
@@ -76,17 +83,17 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
         for _attempt in range(pk.max_attempts):
             ang = rng.uniform(0.0, 2.0 * math.pi)
             cx = rng.uniform(0.0, Lx)
-            cy = rng.uniform(0.0, width) if not walls else rng.uniform(gap, width - gap)
+            cy = rng.uniform(0.0, width) if not walls else rng.uniform(wall_gap, width - wall_gap)
             P = place(R, (cx, cy), ang)
-            if walls and (P[:, 1].min() < gap or P[:, 1].max() > width - gap):
+            if walls and (P[:, 1].min() < wall_gap or P[:, 1].max() > width - wall_gap):
                 continue
             if T is not None:
                 if np.isfinite(T.query(wrapped(P), k=1, distance_upper_bound=gap)[0]).any():
                     continue
                 Ly_c = None if walls else width
-                if any(_contains(c0, p0, cx, cy, P, r_out, Lx, Ly_c) for c0, p0 in placed):
+                if any(_contains(c0, p0, r0, cx, cy, P, r_out, Lx, Ly_c) for c0, p0, r0 in placed):
                     continue
-            placed.append((np.array([cx, cy]), P))
+            placed.append((np.array([cx, cy]), P, r_out))
             T = tree()
             out.append(Cell(kind=kind, center=(f"{cx!r} m", f"{cy!r} m"),
                             angle_deg=math.degrees(ang),
@@ -95,19 +102,20 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
         else:
             raise PackingError(
                 f"packing: cell {n + 1} of {len(todo)} ({kind}) could not be placed in "
-                f"{pk.max_attempts} tries (packing.max_attempts); lower packing.hematocrit "
-                f"({pk.hematocrit:g}) or packing.gap ({gap * 1e6:.3g} um), or change "
-                f"seed ({scene.seed})")
+                f"{pk.max_attempts} tries (packing.max_attempts) around {len(placed)} cells "
+                f"({len(scene.cells)} listed in [[cells]]); lower packing.hematocrit "
+                f"({pk.hematocrit:g}), packing.platelets ({pk.platelets}) or packing.gap "
+                f"({gap * 1e6:.3g} um), or change seed ({scene.seed})")
     return out
 
 
-def _contains(c0, P0, cx, cy, P, r_out, Lx, Ly=None) -> bool:
-    """Whether the new cell (centre (cx, cy), markers P) and a placed one (centre c0, markers P0)
-    hold each other's centre, with the placed cell's nearest periodic image (x; y too when Ly is
-    given). Only tested when they are close: |dc| < 2 r_out + 8 um."""
+def _contains(c0, P0, r0, cx, cy, P, r_out, Lx, Ly=None) -> bool:
+    """Whether the new cell (centre (cx, cy), markers P, radius r_out) and a placed one (centre c0,
+    markers P0, radius r0) hold each other's centre, with the placed cell's nearest periodic image
+    (x; y too when Ly is given). Only tested when they can touch: |dc| <= r0 + r_out."""
     dx = (cx - c0[0] + 0.5 * Lx) % Lx - 0.5 * Lx
     dy = cy - c0[1] if Ly is None else (cy - c0[1] + 0.5 * Ly) % Ly - 0.5 * Ly
-    if math.hypot(dx, dy) > 2.0 * r_out + 8e-6:
+    if math.hypot(dx, dy) > r0 + r_out:
         return False
     move = np.array([cx - dx - c0[0], cy - dy - c0[1]])   # to the image next to the new cell
     return bool(_inside(np.array([[cx, cy]]), P0 + move)[0]

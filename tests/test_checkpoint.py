@@ -208,3 +208,19 @@ def test_wall_clock_checkpoints(tmp_path):
     # at the end of the run, step 150)
     steps = sorted(int(p.name[7:17]) for p in tmp_path.glob("*.ckpt.h5"))
     assert steps[:4] == [20, 40, 50, 60] and steps[-1] == 150
+
+
+def test_checkpoint_from_before_a_new_scene_key_restarts(tmp_path):
+    """A checkpoint whose saved scene lacks keys added later (here seed and packing) restarts:
+    the missing keys take their defaults before the scenes are compared."""
+    import json
+    b = tmp_path / "b"
+    ibframe.build(scene("lbm")).run(duration=1.2e-6, progress=False, directory=b)
+    ck = sorted(b.glob("ck_step*.ckpt.h5"))[-1]
+    with h5py.File(ck, "r+") as f:
+        raw = json.loads(f.attrs["scene"])
+        del raw["seed"], raw["packing"]
+        f.attrs["scene"] = json.dumps(raw)
+    sim = ibframe.build(scene("lbm"))
+    sim.run(progress=False, directory=b, restart=ck)
+    assert sim.solver.t == pytest.approx(3e-6) and sim.solver.step_count == 150

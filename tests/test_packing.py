@@ -99,3 +99,34 @@ def test_packing_in_a_periodic_box_keeps_the_gap_across_both_seams():
     r[owner[:, None] == owner[None, :]] = np.inf
     assert len(sim.scene.cells) == round(0.35 * 900e-12 / abs(sim.cells.areas(X)[0]))
     assert r.min() >= 0.4e-6 * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_packing_respects_hand_listed_cells_as_they_start(seed):
+    """Around a hand-listed ellipse and a platelet that starts stretched (initial_axes) and a
+    36 um circle (packed cells must not land inside it), and with a gap below the marker
+    spacing: build_cells' own overlap and wall checks accept every packing."""
+    hand = [{"kind": "ellipse", "center": ["10 um", "10 um"], "axes": ["3 um", "2 um"]},
+            {"kind": "platelet", "center": ["30 um", "10 um"], "initial_axes": ["3.5 um", "0.5 um"]}]
+    sim = packed(seed=seed, hct=0.0, platelets=25, gap="0.05 um", cells=hand)
+    assert len(sim.scene.cells) == 27
+    big = packed(seed=seed, hct=0.0, platelets=3,
+                 domain={"length": "40 um", "width": "40 um", "h": "1 um"},
+                 cells=[{"kind": "platelet", "center": ["20 um", "20 um"], "diameter": "36 um"}])
+    X, n0 = big.structures.X, big.cells.offsets[1]
+    r = np.hypot(X[n0:, 0] - 20e-6, X[n0:, 1] - 20e-6)
+    assert np.all(r > 18e-6)                       # outside the big circle, not inside it
+
+
+def test_saved_scene_reruns_the_same_cells(tmp_path):
+    """The scene written to the output lists the packed cells and no packing: loading it back
+    gives the same markers without packing again."""
+    import h5py
+    import json
+    sim = packed(seed=3, hct=0.2, output={"profile_plot": False})
+    sim.run(progress=False, directory=tmp_path)
+    with h5py.File(tmp_path / "pk.h5") as f:
+        raw = json.loads(f.attrs["scene"])
+    assert raw["packing"]["hematocrit"] == 0 and len(raw["cells"]) == len(sim.scene.cells)
+    again = ibframe.build(ibframe.load_scene(raw))
+    np.testing.assert_array_equal(again.cells.initial_positions(), sim.cells.initial_positions())
