@@ -134,21 +134,6 @@ def phi(kid, r):
     return 0.0
 
 
-@njit(inline="always", cache=True, fastmath=False)
-def _first(s, support):
-    """First stencil index ``floor(s - support/2) + 1`` (unwrapped)."""
-    return int(math.floor(s - 0.5 * support)) + 1
-
-
-@njit(inline="always", cache=True, fastmath=False)
-def _wrap(i, n):
-    """``i mod n`` in [0, n) for any sign of ``i``."""
-    m = i % n
-    if m < 0:
-        m += n
-    return m
-
-
 _INV_FACT = [1.0 / math.factorial(n) for n in range(19)]
 # Taylor coefficients of cos and sin (module constants: numba freezes them into the code)
 _C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8 = (

@@ -26,8 +26,9 @@ class Structure(Protocol):
     def initial_positions(self) -> np.ndarray:
         """(N, 2) marker positions at t = 0 [m]."""
 
-    def forces(self, X: np.ndarray, t: float) -> np.ndarray:
-        """(N, 2) marker forces [N/m] at positions X (N, 2) [m] and time t [s]."""
+    def forces(self, X: np.ndarray, t: float, out: "np.ndarray | None" = None) -> np.ndarray:
+        """(N, 2) marker forces [N/m] at positions X (N, 2) [m] and time t [s], written into
+        ``out`` when given (and returned)."""
 
 
 class StructureSet:
@@ -54,12 +55,10 @@ class StructureSet:
 
     def forces(self, X: np.ndarray, t: float) -> np.ndarray:
         """(N, 2) forces of all structures at positions X [m] and time t [s], in N/m (a buffer
-        reused by the next call)."""
-        if len(self.structures) == 1:        # no copy into the set's buffer (38,780 markers:
-            return self.structures[0].forces(X, t)   # 0.04 ms a step)
+        reused by the next call; each structure writes its own rows of it)."""
         for i, s in enumerate(self.structures):
             sl = self.slice(i)
-            self._F[sl] = s.forces(X[sl], t)
+            s.forces(X[sl], t, out=self._F[sl])
         return self._F
 
     def add(self, structures) -> None:

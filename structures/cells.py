@@ -71,9 +71,13 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
     params = cell_params(scene, h)
     initial = []
     polys = []
+    simple = {}            # self-intersection of each distinct rest shape, tested once
     for i, (c, p) in enumerate(zip(scene.cells, params)):
         R, Xi, moved = initial_outline(c, p)
-        if self_intersects(R):
+        key = (p.kind, p.spacing, p.diameter, p.axes)
+        if key not in simple:
+            simple[key] = not self_intersects(R)
+        if not simple[key]:
             raise CellError(f"{_label(i, c)}: the rest shape intersects itself")
         initial.append(Xi if moved else None)
         ys = Xi[:, 1]

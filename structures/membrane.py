@@ -131,12 +131,14 @@ class MembraneSet:
         return (self.nxt, self.prv, self.L0, self.theta0, self.ell, self.law, self.c1, self.c2,
                 self.EB, self.Lx)
 
-    def forces(self, X: np.ndarray, t: float = 0.0) -> np.ndarray:
-        """(N, 2) marker forces [N/m] = -dE/dX (numba kernel)."""
+    def forces(self, X: np.ndarray, t: float = 0.0, out: "np.ndarray | None" = None) -> np.ndarray:
+        """(N, 2) marker forces [N/m] = -dE/dX (numba kernel), into ``out`` (C-contiguous
+        float64) when given, else into a buffer reused by the next call."""
+        out = self._F if out is None else out
         _kernels.membrane_forces(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
                                  self._iL02, self.theta0, self.ell, self.law, self.c1, self.c2,
-                                 self.EB, self.Lx, self._F, self._work)
-        return self._F
+                                 self.EB, self.Lx, out, self._work)
+        return out
 
     def energy(self, X: np.ndarray) -> float:
         """Elastic energy per unit depth [J/m]."""

@@ -10,6 +10,8 @@ Markers are placed at equal arc length along the dense parametric curve.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -63,8 +65,15 @@ def rest_shape(kind: str, spacing: float, diameter: float | None = None,
     """Markers (N, 2) [m] of a rest shape centred at the origin, spacing <= ``spacing``.
 
     kind : 'rbc' (biconcave, diameter default 8 um), 'circle' (diameter default 2 um),
-    'ellipse' (semi-axes ``axes``).
+    'ellipse' (semi-axes ``axes``). A fresh copy of a result computed once per set of arguments
+    (a scene's cells mostly share one outline).
     """
+    key_axes = None if axes is None else tuple(axes)
+    return _rest_shape(kind, float(spacing), diameter, key_axes).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _rest_shape(kind, spacing, diameter, axes) -> np.ndarray:
     if kind == "rbc":
         x, y = biconcave_curve(diameter or 8e-6)
     elif kind == "circle":

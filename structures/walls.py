@@ -79,9 +79,9 @@ class TetheredWall:
         d = self._offset(X, t)
         return 0.5 * self._k * float(np.sum(d * d))
 
-    def forces(self, X: np.ndarray, t: float) -> np.ndarray:
-        """(N, 2) marker forces [N/m]: -kappa ds (X - T(t))."""
-        return -self._k * self._offset(X, t)
+    def forces(self, X: np.ndarray, t: float, out: "np.ndarray | None" = None) -> np.ndarray:
+        """(N, 2) marker forces [N/m]: -kappa ds (X - T(t)), into ``out`` when given."""
+        return np.multiply(self._offset(X, t), -self._k, out=out)
 
     def report(self, X: np.ndarray, t: float, U: "np.ndarray | None") -> dict:
         """Largest marker displacement from its target [m] and slip velocity [m/s]."""

@@ -49,8 +49,11 @@ class SyntheticMarkers:
     def initial_positions(self):
         return self._X.copy()
 
-    def forces(self, X, t):
-        return self._F
+    def forces(self, X, t, out=None):
+        if out is None:
+            return self._F
+        out[...] = self._F
+        return out
 
 
 @pytest.mark.parametrize("solver", SOLVERS)

@@ -9,10 +9,10 @@ across, 3 ms; 4.5 min in all on the 2-core machine, nothing else running: the ch
 are only fair on a quiet machine) and writes one JSON per run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
 ``ellipse_<solver>_<spacing>.json``).
 """
-import argparse
 import json
 from pathlib import Path
 
+from _script import parse
 from ibframe.plots import _plt
 from ibframe.validation_cases import run_ellipse_relaxation
 
@@ -20,12 +20,8 @@ RUNS = [(s, m) for s in ("lbm", "fftns") for m in (0.5, 1.0)]
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="results/validation")
-    ap.add_argument("--from", dest="src", help="folder with the JSONs of an earlier run")
-    a = ap.parse_args()
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out, _ = parse(None, lambda ap: ap.add_argument(
+        "--from", dest="src", help="folder with the JSONs of an earlier run"))
     data = {}
     for solver, spacing in RUNS:
         name = f"ellipse_{solver}_{spacing}.json"

@@ -6,11 +6,10 @@ measures all four combinations at three resolutions and writes one JSON and one 
 
     python validation/lbm_poiseuille_bgk_trt.py [--out results/validation] [--resolutions 16,32,64]
 """
-import argparse
 import json
 import math
-from pathlib import Path
 
+from _script import parse
 from ibframe.plots import plot_convergence
 from ibframe.validation_cases import run_channel_case
 
@@ -19,13 +18,7 @@ MAGIC_TAU = 0.5 + math.sqrt(3.0 / 16.0)
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="results/validation")
-    ap.add_argument("--resolutions", default="16,32,64")
-    a = ap.parse_args()
-    res = tuple(int(r) for r in a.resolutions.split(","))
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    _, out, res = parse()
     runs = {}
     for collision in ("bgk", "trt"):
         for tau in (SEED_TAU, MAGIC_TAU):

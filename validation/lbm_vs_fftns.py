@@ -7,10 +7,9 @@ LBM: BGK at tau = 1 and TRT (magic 3/16); FFT: Navier-Stokes with tethered walls
 all grids, a quarter of the stable limit at the coarsest grid). Same dt for both solvers at each
 grid (diffusive scaling, dt = (tau - 1/2) h^2 / (3 nu) with tau = 1).
 """
-import argparse
 import json
-from pathlib import Path
 
+from _script import parse
 from ibframe.plots import _plt
 from ibframe.validation_cases import run_channel_case, run_taylor_green
 
@@ -18,13 +17,7 @@ RUNS = [("lbm", "bgk"), ("lbm", "trt"), ("fftns", "bgk")]
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="results/validation")
-    ap.add_argument("--resolutions", default="16,32,64")
-    a = ap.parse_args()
-    res = tuple(int(r) for r in a.resolutions.split(","))
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    _, out, res = parse()
     data = {}
     for solver, coll in RUNS:  # warm-up: load the compiled kernels before anything is timed
         run_channel_case("couette", solver=solver, resolutions=(8, 16), tau=1.0, collision=coll)
