@@ -89,6 +89,7 @@ class Simulation:
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h,
                                                 scene.domain.y_boundary == "walls", ny_ * g.h)
             self.structures.add([self.cells])
+            self._cell_rows = self.structures.slice(len(self.structures) - 1)  # cells' markers
             self._area0 = self.cells.areas(self.cells.initial_positions())
             self.warnings += self._membrane_dt_warnings()
             coarse = [i for i, c in enumerate(scene.cells) if c.marker_spacing > 0.5]
@@ -165,11 +166,15 @@ class Simulation:
                 f"cells[{i}] ({c.kind}), {dt_max:.3g} s, by {self.solver.dt / dt_max:.2g}x: expect "
                 "the run to blow up; reduce time.dt (or the membrane moduli)"]
 
+    def _hint(self) -> str:
+        """The first set-up warning (e.g. the explicit-IB dt limit), as a hint for an error."""
+        return f" ({self.warnings[0]})" if self.warnings else ""
+
     def _guard(self) -> None:
         """Cheap blow-up checks: the solver's own (density, Mach, finite), finite markers,
         membrane stretch below ib.max_stretch, cell areas within ib.max_area_change."""
         head = f"step {self.solver.step_count}, t = {self.solver.t:.6g} s"
-        hint = f" ({self.warnings[0]})" if self.warnings else ""
+        hint = self._hint()
         self._guard_structures(head, hint)  # first: naming the cell says most
         msg = self.solver.guard()
         if msg is not None:
@@ -186,7 +191,7 @@ class Simulation:
             raise SimulationError(f"{head}: {name}: non-finite marker position (the explicit IB "
                                   f"step became unstable){hint}")
         if self.cells is not None:
-            sl = self.structures.slice(self.structures.structures.index(self.cells))
+            sl = self._cell_rows
             lam = self.cells.edge_stretch(X[sl])
             i_edge = int(np.argmax(lam))
             if lam[i_edge] > self.scene.ib.max_stretch:
@@ -217,7 +222,7 @@ class Simulation:
     def _write(self, writer, fld) -> None:
         writer.write_frame(self.solver.t, self.solver.step_count, fld)
         if self.cells is not None:
-            sl = self.structures.slice(self.structures.structures.index(self.cells))
+            sl = self._cell_rows
             X = self.structures.X[sl]
             writer.write_cells(self.cells.diagnostics(X), X)
 
@@ -326,7 +331,7 @@ class Simulation:
                     for _ in range(chunk):
                         self.scheme.step(self.solver, self.coupling, self.structures)
                 except SimulationError as exc:
-                    hint = f" ({self.warnings[0]})" if self.warnings else ""
+                    hint = self._hint()
                     who = f"{self._owner(exc.marker)}, " if exc.marker is not None else ""
                     raise SimulationError(f"step {self.solver.step_count}, t = {self.solver.t:.6g} s: "
                                           f"{who}{exc}{hint}", marker=exc.marker) from None
