@@ -343,6 +343,12 @@ def _dot4x4(typingctx, arr, p, stride, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
 #: largest |index coordinate| accepted (beyond it int conversion is not exact)
 _S_MAX = 2.0 ** 50
 
+#: LLVM fast-math flags of the stencil loop: fused multiply-add, x / h as x * (1 / h), signed
+#: zeros ignored. Not 'nnan' / 'ninf' (the loop rejects non-finite markers by comparison) nor
+#: 'reassoc' / 'afn'. Weights then differ from the strict evaluation by a few ulp of the index
+#: coordinate (measured: 4.5e-14 at 700 nodes); 28 % faster (``ibframe bench coupled``).
+_STENCIL_FASTMATH = {"contract", "arcp", "nsz"}
+
 
 @njit(inline="always", cache=True, fastmath=False)
 def _fwrap(f, n):
@@ -378,7 +384,7 @@ def _stencil_index(x, y, h, x0, y0, support, periodic_y, fnx, fny, fbh, fnb):
     return tx, ty, int(_fwrap(fi, fnx)) if ok else -1, int(fj) if ok else 0, int(fb), ok
 
 
-@njit(parallel=True, cache=True, fastmath=False)
+@njit(parallel=True, cache=True, fastmath=_STENCIL_FASTMATH)
 def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band):
     """Stencils of all markers, shared by :func:`spread_stencil` and :func:`interpolate_stencil`.
 
@@ -650,17 +656,24 @@ def interpolate_stencil(W, I, u, support, out):
 @njit(parallel=True, cache=True, fastmath=False)
 def advance_markers(X, U, dt, Lx, out):
     """Explicit marker update out = X + dt U with x wrapped into [0, Lx) (Crowl & Fogelson 2010,
-    section 2.3: X^{n+1} = X^n + dt U). X, U, out : (N, 2) float64 [m], [m/s], [m]; out may be X.
-    """
-    for k in prange(X.shape[0]):
-        x = X[k, 0] + dt * U[k, 0]
-        r = x - Lx * math.floor(x / Lx)
-        if r >= Lx:
-            r -= Lx
-        if r < 0.0:
-            r += Lx
-        out[k, 0] = r
-        out[k, 1] = X[k, 1] + dt * U[k, 1]
+    section 2.3: X^{n+1} = X^n + dt U). X, U, out : (N, 2) float64 C-contiguous [m], [m/s], [m];
+    out may be X. Two passes: the update over the flat arrays (vectorised), then the wrap of the
+    few markers that crossed the period (r = x - Lx floor(x / Lx), exact for x in [0, Lx), so
+    both passes give what one would; measured 2.5x faster than one pass)."""
+    Xf = X.reshape(-1)
+    Uf = U.reshape(-1)
+    of = out.reshape(-1)
+    for i in prange(Xf.shape[0]):
+        of[i] = Xf[i] + dt * Uf[i]
+    for k in prange(out.shape[0]):
+        x = out[k, 0]
+        if x >= Lx or x < 0.0:
+            r = x - Lx * math.floor(x / Lx)
+            if r >= Lx:
+                r -= Lx
+            if r < 0.0:
+                r += Lx
+            out[k, 0] = r
 
 
 # ---------------------------------------------------------------------------

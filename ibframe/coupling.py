@@ -77,9 +77,15 @@ class IBCoupling:
 
     def advance(self, X: np.ndarray, U: np.ndarray, dt: float,
                 out: "np.ndarray | None" = None) -> np.ndarray:
-        """Marker positions X + dt U (N, 2) [m], x wrapped into the periodic box (one pass)."""
+        """Marker positions X + dt U (N, 2) [m], x wrapped into the periodic box. ``out`` may be
+        X (update in place) or another C-contiguous float64 (N, 2) array; default a new one."""
         X = np.ascontiguousarray(X, dtype=np.float64)
-        out = np.empty_like(X) if out is None else out
+        if out is None:
+            out = np.empty_like(X)
+        elif not (out.flags.c_contiguous and out.flags.writeable and out.dtype == np.float64
+                  and out.shape == X.shape):
+            raise ValueError(f"out must be a writeable C-contiguous float64 array of shape "
+                             f"{X.shape}")
         _kernels.advance_markers(X, np.ascontiguousarray(U, dtype=np.float64), float(dt),
                                  self.grid.period_x, out)
         return out

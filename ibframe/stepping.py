@@ -17,6 +17,13 @@ def get_scheme(name: str):
     return _SCHEMES[name]()
 
 
+def _own(X):
+    """X itself when the markers can be moved in place (X^n is not needed after the move), else
+    None (a new array)."""
+    ok = X.flags.c_contiguous and X.flags.writeable and X.dtype.char == "d"
+    return X if ok else None
+
+
 @register_scheme("seed")
 class SeedScheme:
     """The explicit IB step of Crowl & Fogelson 2010, section 2.3 (eq. 8, 11, 9):
@@ -44,7 +51,7 @@ class SeedScheme:
         solver.step(f, want_velocity=True)
         U = coupling.interpolate(solver.velocity(), X, stencil=st)
         structures.U = U
-        structures.X = coupling.advance(X, U, solver.dt)
+        structures.X = coupling.advance(X, U, solver.dt, out=_own(X))
 
 
 @register_scheme("midpoint")
@@ -78,4 +85,4 @@ class MidpointScheme:
         un *= 0.5
         U = coupling.interpolate(un, Xh, stencil=st)
         structures.U = U
-        structures.X = coupling.advance(X, U, dt)
+        structures.X = coupling.advance(X, U, dt, out=_own(X))
