@@ -91,6 +91,10 @@ __all__ = [
     "support_rows_ok",
     "stencil_first",
     "band_layout",
+    "probe_scatter4",
+    "probe_gather4",
+    "probe_clear",
+    "fast_offsets",
 ]
 
 #: kernel ids implemented by :func:`phi` (must match ibframe.delta registrations)
@@ -514,13 +518,7 @@ def spread_stencil(W, I, band, F, out, inv_h2, support, periodic_y, accumulate):
     nb, bh = band_layout(ny, support, periodic_y)
     # runs of consecutive markers in the same band (a membrane's neighbours share a band, so
     # there are far fewer runs than markers), counting-sorted by band (stable: index order)
-    starts = np.empty(n + 1, dtype=np.int64)
-    nr = 0
-    for k in range(n):
-        if k == 0 or band[k] != band[k - 1]:
-            starts[nr] = k
-            nr += 1
-    starts[nr] = n
+    starts, nr = _band_runs(band, n)
     counts = np.zeros(nb + 1, dtype=np.int64)
     load = np.zeros(nb, dtype=np.int64)          # markers per band
     for r in range(nr):
@@ -555,6 +553,34 @@ def spread_stencil(W, I, band, F, out, inv_h2, support, periodic_y, accumulate):
         if not accumulate and b == 0 and not periodic_y:
             _zero_rows(out, 0, _band_end(0, nb, bh, ny))
         _spread_runs(counts[b], counts[b + 1], order, starts, W, I, F, out, inv_h2, support)
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def _band_runs(band, n):
+    """(starts, nr): the nr runs of consecutive markers with equal band, run r being markers
+    starts[r] .. starts[r+1]-1 (starts[nr] = n). Found in parallel over chunks of markers (count,
+    prefix sum, write)."""
+    nc = min(64, max(1, n // 4096))
+    cnt = np.zeros(nc + 1, dtype=np.int64)
+    for c in prange(nc):
+        a = c * n // nc
+        m = 0
+        for k in range(a, (c + 1) * n // nc):
+            if k == 0 or band[k] != band[k - 1]:
+                m += 1
+        cnt[c + 1] = m
+    for c in range(nc):
+        cnt[c + 1] += cnt[c]
+    nr = cnt[nc]
+    starts = np.empty(nr + 1, dtype=np.int64)
+    for c in prange(nc):
+        r = cnt[c]
+        for k in range(c * n // nc, (c + 1) * n // nc):
+            if k == 0 or band[k] != band[k - 1]:
+                starts[r] = k
+                r += 1
+    starts[nr] = n
+    return starts, nr
 
 
 #: most blocks of bands in :func:`spread_stencil` (a fixed number, so that the order in which a
@@ -674,6 +700,70 @@ def advance_markers(X, U, dt, Lx, out):
             if r < 0.0:
                 r += Lx
             out[k, 0] = r
+
+
+# ---------------------------------------------------------------------------
+# memory-traffic probes (``ibframe bench coupled``: the floor under spreading and interpolation)
+# ---------------------------------------------------------------------------
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def probe_scatter4(P, F, out, nparts):
+    """Floor probe of the 4-point spread (eq. 8): for every marker with P[k] >= 0 the same 2 x 4
+    row updates of 4 adjacent nodes as :func:`spread_stencil`, at the node offset P[k] = first
+    row * nx + first column of its stencil, but with every weight 1/4 (no weights loaded, no
+    stencil, no band sort):
+
+        out[c, j0 + b, i0 + a] += F[k, c] / 16,   a, b in 0..3.
+
+    ``nparts`` contiguous parts of the marker range run concurrently *without* protection
+    against races, so the sum is exact only for nparts == 1 (the test); for timing only. out :
+    (2, ny, nx) float64 or float32, added to; F : (N, 2) float64."""
+    n = P.shape[0]
+    ny = out.shape[1]
+    nx = out.shape[2]
+    for t in prange(nparts):
+        for k in range(t * n // nparts, (t + 1) * n // nparts):
+            p = P[k]
+            if p >= 0:
+                _axpy4x4(out, p, p + ny * nx, nx, F[k, 0], F[k, 1], 0.25, 0.25, 0.25, 0.25,
+                         0.25, 0.25, 0.25, 0.25)
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def probe_gather4(P, u, out):
+    """Floor probe of the 4-point interpolation (eq. 9): out[k, c] = sum of u[c] over marker k's
+    4 x 4 stencil nodes / 16 (P as in :func:`probe_scatter4`; 0 where P[k] < 0), i.e. the loads
+    of :func:`interpolate_stencil` without the weights."""
+    ny = u.shape[1]
+    nx = u.shape[2]
+    for k in prange(P.shape[0]):
+        p = P[k]
+        if p >= 0:
+            out[k, 0] = _dot4x4(u, p, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25)
+            out[k, 1] = _dot4x4(u, p + ny * nx, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25,
+                                0.25)
+        else:
+            out[k, 0] = 0.0
+            out[k, 1] = 0.0
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def probe_clear(out):
+    """out[...] = 0 in parallel over rows (the clearing the spread fuses into its band passes)."""
+    for j in prange(out.shape[1]):
+        for c in range(out.shape[0]):
+            for i in range(out.shape[2]):
+                out[c, j, i] = 0.0
+
+
+def fast_offsets(I: np.ndarray, support: int, nx: int, ny: int) -> np.ndarray:
+    """(N,) flat node offset first row * nx + first column of each 4 x 4 stencil that lies inside
+    the (ny, nx) grid without wrapping (the fast path of the kernels), -1 for the others
+    (I from :func:`stencil`)."""
+    i0, j0 = I[0], I[1]
+    ok = (support == 4) & (i0 >= 0) & (i0 + support <= nx) & (j0 + support <= ny)
+    return np.where(ok, j0 * nx + i0, -1).astype(np.int64)
 
 
 # ---------------------------------------------------------------------------

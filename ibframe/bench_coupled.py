@@ -2,15 +2,30 @@
 
 350 x 700 lattice (50 x 100 um channel, h = 1/7 um), 140 red cells laid on a 10 x 14 lattice
 (the seed's Table I membranes, markers at h/2: ~38,600 markers), dt = 2e-8 s, the seed's IB
-scheme. Times the whole step and its parts on the same state: membrane forces, the delta
-stencils (computed once per step, shared by spreading and interpolation), spreading,
-interpolation, and the fluid step (with the IB force; and without, for reference).
+scheme. Reported (seconds):
+
+* ``seconds_per_step`` and ``split_seconds``: real steps, each phase timed where it runs in the
+  step (so with the caches the previous phase left: the LBM step evicts the IB arrays): delta
+  stencils (computed once per step, shared by spreading and interpolation), membrane forces,
+  spreading, the fluid step with the IB force, interpolation, the marker move. The median over
+  blocks of steps (the machine is noisy).
+* ``isolated_seconds``: each part alone, repeated on the same state (warm caches).
+* ``floor_seconds``: the bare memory traffic of spreading and interpolation at these markers'
+  stencils, weights held at 1/4 (no weights loaded, no stencil, no forces, no race protection;
+  :func:`ibframe._kernels.probe_scatter4`), and the clearing of the force grid: what no
+  spreading / interpolation with this grid layout can undercut. ``floor_over_fluid_step`` compares
+  it with the isolated fluid step.
 """
 from __future__ import annotations
 
+import statistics
 import time
+from collections import defaultdict
 
 import numpy as np
+
+PHASES = ("stencil", "forces", "spread", "fluid", "interpolate", "advance")
+IB_PHASES = ("stencil", "forces", "spread", "interpolate", "advance")
 
 
 def bench_scene(solver: str = "lbm", threads: int = 0) -> dict:
@@ -33,58 +48,111 @@ def _timeit(fn, k):
     return (time.perf_counter() - t0) / k
 
 
-def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = None) -> dict:
+def _best(fn, k, blocks=3):
+    """Fastest of ``blocks`` means over k calls (isolated timings: noise only adds time)."""
+    fn()
+    return min(_timeit(fn, k) for _ in range(blocks))
+
+
+class _PhaseClock:
+    """The scheme's ``timer``: adds the time since the previous tick to the named phase."""
+
+    def __init__(self):
+        self.acc = defaultdict(float)
+        self.t = time.perf_counter()
+
+    def start(self):
+        self.t = time.perf_counter()
+
+    def __call__(self, phase):
+        now = time.perf_counter()
+        self.acc[phase] += now - self.t
+        self.t = now
+
+
+def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = None,
+                  blocks: int = 5) -> dict:
+    """Time the coupled step (module docstring); ``steps`` per block (default: ~0.5 s each)."""
+    import warnings
+
     import numba
 
+    from . import _kernels
+    from .errors import IbframeWarning
     from .scene import load_scene
     from .simulation import build
 
-    import warnings
-
-    from .errors import IbframeWarning
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)  # reported in the result instead
         sim = build(load_scene(bench_scene(solver, threads)))
-    S, C = sim.solver, sim.coupling
-    st = sim.structures
+    S, C, st, scheme = sim.solver, sim.coupling, sim.structures, sim.scheme
     X0 = st.X.copy()
+    clock = _PhaseClock()
 
     def step():
         # the seed's membranes are unstable at the seed's dt with the explicit step (see the
-        # stiff-membrane study), so the markers are put back each step: the cost is the same
+        # stiff-membrane study), so the markers are put back before each step: the cost is the
+        # same (the reset itself is not timed)
         st.X[...] = X0
-        sim.scheme.step(S, C, st)
+        clock.start()
+        scheme.step(S, C, st)
 
-    for _ in range(5):
-        step()
-    if steps is None:
-        steps = max(10, int(2.0 / max(_timeit(step, 3), 1e-6)))
-    total = _timeit(step, steps)
-    t_reset = _timeit(lambda: st.X.__setitem__(Ellipsis, X0), steps)
-    total -= t_reset
+    scheme.timer = clock
+    try:
+        for _ in range(5):
+            step()
+        if steps is None:
+            steps = max(10, int(0.5 / max(_timeit(step, 3), 1e-6)))
+        per_block = []
+        for _ in range(max(1, blocks)):
+            clock.acc.clear()
+            for _ in range(steps):
+                step()
+            per_block.append({p: clock.acc[p] / steps for p in PHASES})
+    finally:
+        scheme.timer = None
+    split = {p: statistics.median(b[p] for b in per_block) for p in PHASES}
+    totals = [sum(b.values()) for b in per_block]
+    total = statistics.median(totals)
+
+    # each part alone, warm
     st.X[...] = X0
     X = st.X
     k = max(5, steps // 2)
     F = st.forces(X, S.t)
-    t_force = _timeit(lambda: st.forces(X, S.t), k)
+    iso = {"forces": _best(lambda: st.forces(X, S.t), k)}
     sten = C.stencil(X)
-    t_stencil = _timeit(lambda: C.stencil(X), k)
+    iso["stencil"] = _best(lambda: C.stencil(X), k)
     f = C.spread(X, F, stencil=sten)
-    t_spread = _timeit(lambda: C.spread(X, F, stencil=sten), k)
+    iso["spread"] = _best(lambda: C.spread(X, F, stencil=sten), k)
     f = f.copy()
-    t_fluid = _timeit(lambda: S.step(f, want_velocity=True), k)
+    iso["fluid"] = _best(lambda: S.step(f, want_velocity=True), k)
     u = S.velocity()
-    t_interp = _timeit(lambda: C.interpolate(u, X, stencil=sten), k)
-    t_fluid_only = _timeit(lambda: S.step(None, want_velocity=False), k)
-    ib = t_force + t_stencil + t_spread + t_interp
+    iso["interpolate"] = _best(lambda: C.interpolate(u, X, stencil=sten), k)
+    iso["fluid_without_ib"] = _best(lambda: S.step(None, want_velocity=False), k)
+
+    # the floor: bare memory traffic at the same stencils
     g = S.ib_grid
+    nthreads = int(numba.get_num_threads())
+    P = _kernels.fast_offsets(sten.I, C.delta.support, g.nx, g.ny)
+    buf = np.zeros_like(f)
+    U = np.empty_like(F)
+    floor = {"spread_bare": _best(lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k),
+             "interpolate_bare": _best(lambda: _kernels.probe_gather4(P, u, U), k),
+             "clear": _best(lambda: _kernels.probe_clear(buf), k)}
+    ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "grid": [g.nx, g.ny - 2 * g.pad],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
-            "threads": int(numba.get_num_threads()), "steps": steps,
+            "threads": nthreads, "steps": steps, "blocks": len(per_block),
             "seconds_per_step": total,
-            "split_seconds": {"fluid_step_with_force": t_fluid, "forces": t_force,
-                              "stencil": t_stencil, "spread": t_spread,
-                              "interpolate": t_interp, "fluid_step_without_ib": t_fluid_only},
-            "fluid_fraction": t_fluid / total,
-            "ib_seconds": ib, "ib_over_fluid_step": ib / t_fluid,
-            "target_ib_over_fluid_step": 0.5, "warnings": sim.warnings}
+            "seconds_per_step_blocks": totals,
+            "split_seconds": split,
+            "fluid_fraction": split["fluid"] / total,
+            "ib_seconds": ib, "ib_over_fluid_step": ib / split["fluid"],
+            "target_ib_over_fluid_step": 0.5,
+            "isolated_seconds": iso,
+            "isolated_ib_over_fluid_step": sum(iso[p] for p in IB_PHASES if p in iso)
+            / iso["fluid"],
+            "floor_seconds": floor,
+            "floor_over_fluid_step": sum(floor.values()) / iso["fluid"],
+            "warnings": sim.warnings}

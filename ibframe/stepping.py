@@ -40,18 +40,33 @@ class SeedScheme:
     Without structures it is just the fluid step.
     """
 
+    #: optional callable(phase) called at the end of each phase ("stencil", "forces", "spread",
+    #: "fluid", "interpolate", "advance"): ``ibframe bench coupled`` times the phases with it
+    timer = None
+
     def step(self, solver, coupling, structures) -> None:
         if structures is None or structures.n_markers == 0:
             solver.step(None, want_velocity=False)
             return
+        tick = self.timer or _no_tick
         X = structures.X
         st = coupling.stencil(X)          # checked: names a marker that left the channel
+        tick("stencil")
         F = structures.forces(X, solver.t)
+        tick("forces")
         f = coupling.spread(X, F, stencil=st)
+        tick("spread")
         solver.step(f, want_velocity=True)
+        tick("fluid")
         U = coupling.interpolate(solver.velocity(), X, stencil=st)
+        tick("interpolate")
         structures.U = U
         structures.X = coupling.advance(X, U, solver.dt, out=_own(X))
+        tick("advance")
+
+
+def _no_tick(phase) -> None:
+    pass
 
 
 @register_scheme("midpoint")
