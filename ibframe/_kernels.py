@@ -35,29 +35,21 @@ Speed (the seed's 350 x 700 lattice with 38,780 markers: ``ibframe bench coupled
 * Per-marker code is written out in the loops: a numba-inlined helper that takes arrays costs
   a reference-count pair per call, more than the arithmetic.
 
-Parallel strategy of the spread (a scatter-add): blocks of row bands
---------------------------------------------------------------------
-The grid rows are cut into ``nb`` horizontal bands, each at least ``support``
-rows high (``band_layout``). A marker belongs to the band holding its first
-stencil row (wrapped into [0, ny) when y is periodic), so it writes only into its
-own band and the next one (mod nb). Runs of consecutive markers in one band (a
-membrane's neighbours share a band) are counting-sorted by band. The bands are
-grouped into at most ``_MAX_BLOCKS`` contiguous blocks of at least two bands and
-about equal marker count. Phase 1 (parallel over blocks): each block sweeps its
-bands top-down except its first band; its top band spills into the next block's
-first band, which no one else writes in this phase. Phase 2 (parallel): the first
-band of every block; these are at least two bands apart. No two threads ever
-write the same node: race-free without atomics and without per-thread copies of
-the (2, ny, nx) grid (which would cost a 4 MB zero-fill plus a reduction per
-thread). Clearing the grid is fused in: in phase 1 a block clears the rows it
-will write first (its bands but the first, and the next block's first band), so
-rows are cleared while in cache, each exactly once. ``test_band_blocks_are_race_free``
-checks the structure for every grid height.
+Parallel strategy of the spread (a scatter-add): the rows are owned
+----------------------------------------------------------------------
+The grid rows are split into ``nparts`` contiguous parts (``_row_parts``; as many as threads),
+holding about equal numbers of stencils (a histogram of the markers' first rows). Part t clears
+its rows and then walks all markers in index order, adding each marker's contributions to the
+rows it owns and skipping the others (two compares per marker it does not touch). A stencil
+that lies wholly inside the part takes the vector path; one cut by a part boundary (or wrapping
+in x or across the periodic y seam) goes through the scalar path, restricted to the part's rows.
+No two threads ever write the same node: race-free without atomics, without per-thread copies of
+the grid (a zero-fill and a reduction per thread), and without sorting the markers (membranes
+keep their index order, which is also their order in space, so the weights are read in order).
 
-Determinism: the blocks depend on the marker positions only (a fixed maximum
-count, not the thread count), so every node receives its contributions in the
-same order for any number of threads: the spread is bitwise identical for any
-thread count (and equal to the serial reference to round-off).
+Determinism: each node receives its contributions in marker order, each computed with the same
+operations on either path (``wy_b * (F wx_a)``), whatever the partition: the spread is bitwise
+identical for any number of parts and threads (``test_spread_bitwise_independent_of_parts``).
 
 The interpolation is a gather: ``prange`` over markers, each writes only its own
 ``out[k, :]``, accumulating in float64. Both accept float32 or float64 grids
@@ -69,6 +61,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from llvmlite import ir
 from numba import njit, prange, types
@@ -90,7 +83,6 @@ __all__ = [
     "interpolate_reference",
     "support_rows_ok",
     "stencil_first",
-    "band_layout",
     "probe_scatter4",
     "probe_gather4",
     "probe_clear",
@@ -215,28 +207,6 @@ def _check_args(kid, support, ny, nx):
         raise ValueError("unknown delta kernel id (kid); not implemented in ibframe._kernels.phi")
     if support != _KID_SUPPORT[kid]:
         raise ValueError("support does not match the delta kernel id (kid)")
-
-
-# ---------------------------------------------------------------------------
-# row bands of the parallel spread
-# ---------------------------------------------------------------------------
-
-
-@njit(cache=True, fastmath=False)
-def band_layout(ny, support, periodic_y):
-    """Row bands used by :func:`spread`: returns ``(nb, bh)``.
-
-    Band b holds rows ``[b*bh, (b+1)*bh)``, the last band also the remainder
-    up to ny; a marker whose first stencil row is r belongs to band
-    ``min(r // bh, nb - 1)``.  Every band is at least ``support`` rows high
-    when ``nb > 1``; ``nb == 1`` means serial. (With periodic y band nb-1 also
-    reaches band 0 across the wrap; the block scheme of :func:`spread_stencil`
-    allows for that.)
-    """
-    nb = ny // support
-    if nb < 2:
-        nb = 1
-    return nb, ny // nb
 
 
 # ---------------------------------------------------------------------------
@@ -367,8 +337,8 @@ def _fwrap(f, n):
 
 
 @njit(inline="always", cache=True, fastmath=False)
-def _stencil_index(x, y, h, x0, y0, support, periodic_y, fnx, fny, fbh, fnb):
-    """(tx, ty, first column, first row, band, ok) of a marker at (x, y) (see :func:`stencil`):
+def _stencil_index(x, y, h, x0, y0, support, periodic_y, fnx, fny):
+    """(tx, ty, first column, first row, ok) of a marker at (x, y) (see :func:`stencil`):
     t = s - first are the offsets in [support/2 - 1, support/2) from which the weights follow.
     Branch-free, so that the loop over markers vectorises."""
     sx = (x - x0) / h
@@ -384,12 +354,11 @@ def _stencil_index(x, y, h, x0, y0, support, periodic_y, fnx, fny, fbh, fnb):
         fj = _fwrap(fj, fny)
     else:
         ok = ok and fj >= 0.0 and fj + support <= fny
-    fb = min(max(math.floor(fj / fbh), 0.0), fnb - 1.0)
-    return tx, ty, int(_fwrap(fi, fnx)) if ok else -1, int(fj) if ok else 0, int(fb), ok
+    return tx, ty, int(_fwrap(fi, fnx)) if ok else -1, int(fj) if ok else 0, ok
 
 
 @njit(parallel=True, cache=True, fastmath=_STENCIL_FASTMATH)
-def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band):
+def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I):
     """Stencils of all markers, shared by :func:`spread_stencil` and :func:`interpolate_stencil`.
 
     X : (N, 2) float64 marker positions [m]; grid node (j, i) at (x0 + i h, y0 + j h).
@@ -398,7 +367,6 @@ def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band):
       W[support + b, k]             y weights phi(sy - (fj + b))
       I[0, k]                       first column fi wrapped into [0, nx)
       I[1, k]                       first row fj (wrapped into [0, ny) when periodic_y)
-      band[k]                       the spreading row band holding row I[1, k] (spread_stencil)
     with ``first = floor(s - support/2) + 1`` (the module docstring). Returns -1, or the index of
     the first marker that is non-finite or (walls, ``periodic_y`` false) whose stencil rows leave
     [0, ny); such markers get ``I[0, k] = -1`` and are skipped by the spread and interpolation.
@@ -406,20 +374,18 @@ def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band):
     """
     n = X.shape[0]
     _check_args(kid, support, ny, nx)
-    nb, bh = band_layout(ny, support, periodic_y)
-    fnx, fny, fbh, fnb = float(nx), float(ny), float(bh), float(nb)
+    fnx, fny = float(nx), float(ny)
     for k in prange(n):          # de-interleave X first (the loops below then vectorise)
         W[0, k] = X[k, 0]
         W[support, k] = X[k, 1]
     nbad = 0
     for k in prange(n):
-        tx, ty, i0, j0, b, ok = _stencil_index(W[0, k], W[support, k], h, x0, y0, support,
-                                               periodic_y, fnx, fny, fbh, fnb)
+        tx, ty, i0, j0, ok = _stencil_index(W[0, k], W[support, k], h, x0, y0, support,
+                                            periodic_y, fnx, fny)
         W[0, k] = tx
         W[support, k] = ty
         I[0, k] = i0
         I[1, k] = j0
-        band[k] = b
         nbad += 0 if ok else 1
     # weights from the offsets; the kernel choice stays outside the loops (numba does not fold
     # it inside an inlined call, and a branch in the loop body stops LLVM vectorising)
@@ -439,159 +405,111 @@ def stencil(X, h, x0, y0, kid, support, periodic_y, nx, ny, W, I, band):
 
 
 @njit(cache=True, fastmath=False)
-def _scatter_general(k, W, I, a, c, out, support, nx, ny):
-    """Add marker k's force density (a, c) (already divided by h^2) with wrap-around in x and
-    (periodic) y, any support: the rare path, a separate call."""
+def _scatter_rows(k, W, I, a, c, out, support, nx, ny, r0, r1):
+    """Add marker k's force density (a, c) (already divided by h^2) to the rows [r0, r1) of its
+    stencil, with wrap-around in x and (periodic) y, any support: the rare path of
+    :func:`_spread_part`, a separate call. Each term is ``wy_b * (a * wx_e)``, as on the vector
+    path, so either path gives the same bits."""
     j = I[1, k] - 1
     for b in range(support):
         j += 1
         if j == ny:
             j = 0
+        if j < r0 or j >= r1:
+            continue
         wyb = W[support + b, k]
-        ax = a * wyb
-        ay = c * wyb
         i = I[0, k]
         for e in range(support):
             w = W[e, k]
-            out[0, j, i] += ax * w
-            out[1, j, i] += ay * w
+            out[0, j, i] += wyb * (a * w)
+            out[1, j, i] += wyb * (c * w)
             i += 1
             if i == nx:
                 i = 0
 
 
 @njit(cache=True, fastmath=False)
-def _spread_runs(q0, q1, order, starts, W, I, F, out, inv_h2, support):
-    """Scatter the markers of runs order[q0:q1] (one band; see :func:`spread_stencil`). A plain
-    function called per band: its loop compiles to tighter code than inside the parallel loop.
+def _spread_part(r0, r1, W, I, F, out, inv_h2, support, accumulate):
+    """The rows [r0, r1) of the spread (see :func:`spread_stencil`): cleared first unless
+    ``accumulate``, then every marker's contributions to them, in marker order. A plain function
+    called per part: its loop compiles to tighter code than inside the parallel loop.
 
-    The hot loop does only the 4 x 4 stencils that do not wrap; the others (a stencil across the
-    x period or the periodic y seam, other kernels) go through a second loop over the same
-    runs, so that the hot loop keeps its registers (measured: 20 % faster). Rejected markers
-    (``I[0, k] < 0``) are skipped."""
+    The hot path is a 4 x 4 stencil inside the part that does not wrap in x; the others (cut by
+    the part boundary, wrapping in x or across the periodic y seam, other kernels) go through
+    :func:`_scatter_rows`. Rejected markers (``I[0, k] < 0``) are skipped."""
     ny = out.shape[1]
     nx = out.shape[2]
-    rare = 0
-    for q in range(q0, q1):
-        r = order[q]
-        for k in range(starts[r], starts[r + 1]):
-            i0 = I[0, k]
-            j0 = I[1, k]
-            # the per-marker code is written out here: a numba-inlined helper taking the arrays
-            # costs reference counting per marker (slower threefold)
-            if support == 4 and i0 >= 0 and i0 + 4 <= nx and j0 + 4 <= ny:
-                p = j0 * nx + i0
-                _axpy4x4(out, p, p + ny * nx, nx, F[k, 0] * inv_h2, F[k, 1] * inv_h2, W[0, k],
-                         W[1, k], W[2, k], W[3, k], W[4, k], W[5, k], W[6, k], W[7, k])
-            else:
-                rare += 1
-    if rare:
-        for q in range(q0, q1):
-            r = order[q]
-            for k in range(starts[r], starts[r + 1]):
-                i0 = I[0, k]
-                if i0 >= 0 and not (support == 4 and i0 + 4 <= nx and I[1, k] + 4 <= ny):
-                    _scatter_general(k, W, I, F[k, 0] * inv_h2, F[k, 1] * inv_h2, out, support,
-                                     nx, ny)
+    if r0 >= r1:
+        return
+    if not accumulate:
+        _zero_rows(out, r0, r1)
+    for k in range(F.shape[0]):
+        i0 = I[0, k]
+        j0 = I[1, k]
+        if i0 < 0:
+            continue
+        if j0 + support <= ny and (j0 >= r1 or j0 + support <= r0):
+            continue                                  # none of its rows is in the part
+        # the per-marker code is written out here: a numba-inlined helper taking the arrays
+        # costs reference counting per marker (slower threefold)
+        if support == 4 and j0 >= r0 and j0 + 4 <= r1 and i0 + 4 <= nx:
+            p = j0 * nx + i0
+            _axpy4x4(out, p, p + ny * nx, nx, F[k, 0] * inv_h2, F[k, 1] * inv_h2, W[0, k],
+                     W[1, k], W[2, k], W[3, k], W[4, k], W[5, k], W[6, k], W[7, k])
+        else:
+            _scatter_rows(k, W, I, F[k, 0] * inv_h2, F[k, 1] * inv_h2, out, support, nx, ny,
+                          r0, r1)
+
+
+@njit(cache=True, fastmath=False)
+def _row_parts(I, ny, nparts):
+    """(nparts + 1,) row bounds 0 = b_0 <= ... <= b_nparts = ny splitting the rows so that every
+    part holds about as many first stencil rows I[1, k] as the others (rejected markers, with
+    I[0, k] < 0, not counted). From every ``stride``-th marker (2048 to 4096 of them): the
+    balance needs no more, and the partition does not change the result, only the load."""
+    n = I.shape[1]
+    stride = max(1, n // 2048)
+    hist = np.zeros(ny, dtype=np.int64)
+    total = 0
+    for k in range(0, n, stride):
+        if I[0, k] >= 0:
+            hist[I[1, k]] += 1
+            total += 1
+    bounds = np.empty(nparts + 1, dtype=np.int64)
+    bounds[0] = 0
+    t = 1
+    acc = 0
+    for j in range(ny):
+        acc += hist[j]
+        while t < nparts and acc * nparts >= t * total:
+            bounds[t] = j + 1
+            t += 1
+    while t <= nparts:
+        bounds[t] = ny
+        t += 1
+    return bounds
 
 
 @njit(parallel=True, cache=True, fastmath=False)
-def spread_stencil(W, I, band, F, out, inv_h2, support, periodic_y, accumulate):
+def spread_stencil(W, I, F, out, inv_h2, support, accumulate, nparts):
     """Scatter-add of marker forces with precomputed stencils (Crowl & Fogelson 2010, eq. 8):
 
         out[c, j, i] (+)= sum_k F[k, c] / h^2  W[support + b, k] W[a, k]
 
     over k's stencil nodes (j, i) = (I[1, k] + b, I[0, k] + a) (wrapped). ``out`` : (2, ny, nx)
     C-contiguous float64 or float32, force density [N/m^3]: overwritten (``accumulate`` false; the
-    zeroing is fused into the band passes, so each band is cleared while it is in cache) or added
-    to. F : (N, 2) float64 [N/m]; inv_h2 = 1 / h^2 [1/m^2]; W, I, band from :func:`stencil`.
+    zeroing is fused into the parts, so each row is cleared by the thread that then writes it) or
+    added to. F : (N, 2) float64 [N/m]; inv_h2 = 1 / h^2 [1/m^2]; W, I from :func:`stencil`.
 
-    Race-free parallel scatter by blocks of row bands (module docstring): runs of markers in
-    one band are counting-sorted by band; blocks of >= 2 bands (balanced by marker count) sweep
-    their bands but the first in parallel (phase 1, clearing the rows they write first), then the
-    blocks' first bands run in parallel (phase 2). Every row is cleared exactly once. The blocks
-    do not depend on the thread count: bitwise independent of the number of threads.
+    Race-free in parallel: the rows are split into ``nparts`` parts (>= 1; as many as threads is
+    best) of about equal marker counts, each part written by one thread (module docstring). The result
+    is bitwise the same for any ``nparts`` and thread count.
     """
-    n = F.shape[0]
     ny = out.shape[1]
-    nx = out.shape[2]
-    nb, bh = band_layout(ny, support, periodic_y)
-    # runs of consecutive markers in the same band (a membrane's neighbours share a band, so
-    # there are far fewer runs than markers), counting-sorted by band (stable: index order)
-    starts, nr = _band_runs(band, n)
-    counts = np.zeros(nb + 1, dtype=np.int64)
-    load = np.zeros(nb, dtype=np.int64)          # markers per band
-    for r in range(nr):
-        b = band[starts[r]]
-        counts[b + 1] += 1
-        load[b] += starts[r + 1] - starts[r]
-    for b in range(nb):
-        counts[b + 1] += counts[b]
-    order = np.empty(nr, dtype=np.int64)
-    fill = counts[:nb].copy()
-    for r in range(nr):
-        b = band[starts[r]]
-        order[fill[b]] = r
-        fill[b] += 1
-    nblk = min(_MAX_BLOCKS, nb // 2) if nb >= 4 else 1
-    bounds = _band_blocks(load, nb, nblk)
-    # phase 1: each block sweeps its bands top-down except its first (one pass over its rows,
-    # which stay in cache); a block's top band spills into the next block's first band, which
-    # nobody else writes in this phase
-    for blk in prange(nblk):
-        s0 = bounds[blk]
-        e0 = bounds[blk + 1]
-        if not accumulate:
-            _zero_rows(out, (s0 + 1) * bh, _band_end(e0, nb, bh, ny))
-            if periodic_y and e0 == nb:
-                _zero_rows(out, 0, _band_end(0, nb, bh, ny))      # band 0, reached by the wrap
-        for b in range(e0 - 1, s0, -1):
-            _spread_runs(counts[b], counts[b + 1], order, starts, W, I, F, out, inv_h2, support)
-    # phase 2: the first band of every block (blocks have >= 2 bands: these are >= 2 apart)
-    for blk in prange(nblk):
-        b = bounds[blk]
-        if not accumulate and b == 0 and not periodic_y:
-            _zero_rows(out, 0, _band_end(0, nb, bh, ny))
-        _spread_runs(counts[b], counts[b + 1], order, starts, W, I, F, out, inv_h2, support)
-
-
-@njit(parallel=True, cache=True, fastmath=False)
-def _band_runs(band, n):
-    """(starts, nr): the nr runs of consecutive markers with equal band, run r being markers
-    starts[r] .. starts[r+1]-1 (starts[nr] = n). Found in parallel over chunks of markers (count,
-    prefix sum, write)."""
-    nc = min(64, max(1, n // 4096))
-    cnt = np.zeros(nc + 1, dtype=np.int64)
-    for c in prange(nc):
-        a = c * n // nc
-        m = 0
-        for k in range(a, (c + 1) * n // nc):
-            if k == 0 or band[k] != band[k - 1]:
-                m += 1
-        cnt[c + 1] = m
-    for c in range(nc):
-        cnt[c + 1] += cnt[c]
-    nr = cnt[nc]
-    starts = np.empty(nr + 1, dtype=np.int64)
-    for c in prange(nc):
-        r = cnt[c]
-        for k in range(c * n // nc, (c + 1) * n // nc):
-            if k == 0 or band[k] != band[k - 1]:
-                starts[r] = k
-                r += 1
-    starts[nr] = n
-    return starts, nr
-
-
-#: most blocks of bands in :func:`spread_stencil` (a fixed number, so that the order in which a
-#: node receives its contributions does not depend on the thread count)
-_MAX_BLOCKS = 32
-
-
-@njit(inline="always", cache=True, fastmath=False)
-def _band_end(b, nb, bh, ny):
-    """End row (exclusive) of band b (ny for the last band and beyond)."""
-    return ny if b >= nb - 1 else (b + 1) * bh
+    nparts = max(1, min(nparts, ny))
+    bounds = _row_parts(I, ny, nparts)
+    for t in prange(nparts):
+        _spread_part(bounds[t], bounds[t + 1], W, I, F, out, inv_h2, support, accumulate)
 
 
 @njit(cache=True, fastmath=False)
@@ -601,32 +519,6 @@ def _zero_rows(out, r0, r1):
         for j in range(r0, r1):
             for i in range(out.shape[2]):
                 out[c, j, i] = 0.0
-
-
-@njit(cache=True, fastmath=False)
-def _band_blocks(load, nb, nblk):
-    """Split bands 0 .. nb-1 into nblk contiguous blocks of >= 2 bands (when nblk > 1) and about
-    equal marker count (``load`` per band, + 1 per band for its zeroing): (nblk + 1,) bounds."""
-    bounds = np.empty(nblk + 1, dtype=np.int64)
-    bounds[0] = 0
-    bounds[nblk] = nb
-    if nblk == 1:
-        return bounds
-    total = 0
-    for b in range(nb):
-        total += load[b] + 1
-    acc = 0
-    g = 1
-    for b in range(nb):
-        acc += load[b] + 1
-        while g < nblk and acc * nblk >= g * total:
-            bounds[g] = b + 1
-            g += 1
-    for g in range(1, nblk):               # at least 2 bands per block, room for the rest
-        lo = bounds[g - 1] + 2
-        hi = nb - 2 * (nblk - g)
-        bounds[g] = min(max(bounds[g], lo), hi)
-    return bounds
 
 
 @njit(cache=True, fastmath=False)
@@ -712,7 +604,7 @@ def probe_scatter4(P, F, out, nparts):
     """Floor probe of the 4-point spread (eq. 8): for every marker with P[k] >= 0 the same 2 x 4
     row updates of 4 adjacent nodes as :func:`spread_stencil`, at the node offset P[k] = first
     row * nx + first column of its stencil, but with every weight 1/4 (no weights loaded, no
-    stencil, no band sort):
+    stencil, no row parts):
 
         out[c, j0 + b, i0 + a] += F[k, c] / 16,   a, b in 0..3.
 
@@ -750,7 +642,7 @@ def probe_gather4(P, u, out):
 
 @njit(parallel=True, cache=True, fastmath=False)
 def probe_clear(out):
-    """out[...] = 0 in parallel over rows (the clearing the spread fuses into its band passes)."""
+    """out[...] = 0 in parallel over rows (the clearing the spread fuses into its row parts)."""
     for j in prange(out.shape[1]):
         for c in range(out.shape[0]):
             for i in range(out.shape[2]):
@@ -772,17 +664,16 @@ def fast_offsets(I: np.ndarray, support: int, nx: int, ny: int) -> np.ndarray:
 
 
 def stencil_buffers(n: int, support: int):
-    """Fresh (W, I, band) arrays for :func:`stencil` of n markers: (2 support, n) float64,
-    (2, n) int64, (n,) int64."""
-    return (np.empty((2 * support, n)), np.empty((2, n), dtype=np.int64),
-            np.empty(n, dtype=np.int64))
+    """Fresh (W, I) arrays for :func:`stencil` of n markers: (2 support, n) float64 and (2, n)
+    int64."""
+    return np.empty((2 * support, n)), np.empty((2, n), dtype=np.int64)
 
 
 def _stencil_of(X, h, x0, y0, kid, support, periodic_y, grid):
-    """Fresh stencils (W, I, band) of X on the grid of the (2, ny, nx) array ``grid``."""
-    W, I, band = stencil_buffers(X.shape[0], support)
-    stencil(X, h, x0, y0, kid, support, periodic_y, grid.shape[2], grid.shape[1], W, I, band)
-    return W, I, band
+    """Fresh stencils (W, I) of X on the grid of the (2, ny, nx) array ``grid``."""
+    W, I = stencil_buffers(X.shape[0], support)
+    stencil(X, h, x0, y0, kid, support, periodic_y, grid.shape[2], grid.shape[1], W, I)
+    return W, I
 
 
 def spread(X, F, out, h, x0, y0, kid, support, periodic_y):
@@ -797,9 +688,9 @@ def spread(X, F, out, h, x0, y0, kid, support, periodic_y):
     (``ibframe.delta.DeltaKernel``); periodic_y : bool. Without periodic y a marker whose stencil
     rows leave [0, ny) contributes nothing (the coupling rejects such markers first).
     """
-    W, I, band = _stencil_of(X, h, x0, y0, kid, support, periodic_y, out)
+    W, I = _stencil_of(X, h, x0, y0, kid, support, periodic_y, out)
     if X.shape[0]:
-        spread_stencil(W, I, band, F, out, 1.0 / (h * h), support, periodic_y, True)
+        spread_stencil(W, I, F, out, 1.0 / (h * h), support, True, numba.get_num_threads())
 
 
 def interpolate(u, X, h, x0, y0, kid, support, periodic_y, out):
@@ -809,7 +700,7 @@ def interpolate(u, X, h, x0, y0, kid, support, periodic_y, out):
     [m/s]; X : (N, 2) float64 [m]; out : (N, 2) float64 [m/s], overwritten. Other arguments as in
     :func:`spread`.
     """
-    W, I, _ = _stencil_of(X, h, x0, y0, kid, support, periodic_y, u)
+    W, I = _stencil_of(X, h, x0, y0, kid, support, periodic_y, u)
     if X.shape[0]:
         interpolate_stencil(W, I, u, support, out)
 

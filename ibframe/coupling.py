@@ -12,6 +12,7 @@ The numba kernels live in :mod:`ibframe._kernels`; this class checks inputs and 
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from . import _kernels
@@ -21,15 +22,15 @@ from .grid import IBGrid
 
 
 class Stencil:
-    """The delta stencils of one set of marker positions (weights, first indices, row bands), from
+    """The delta stencils of one set of marker positions (weights, first indices), from
     :meth:`IBCoupling.stencil`; reused by every spread and interpolation at those positions (the
     seed's scheme spreads and interpolates at the same X^n). Arrays as in
-    :func:`ibframe._kernels.stencil`: W (2 support, N), I (2, N), band (N,)."""
+    :func:`ibframe._kernels.stencil`: W (2 support, N), I (2, N)."""
 
-    __slots__ = ("W", "I", "band", "n")
+    __slots__ = ("W", "I", "n")
 
     def __init__(self, n: int, support: int):
-        self.W, self.I, self.band = _kernels.stencil_buffers(n, support)
+        self.W, self.I = _kernels.stencil_buffers(n, support)
         self.n = n
 
 
@@ -63,7 +64,7 @@ class IBCoupling:
             st = self._stencils[slot] = Stencil(X.shape[0], self.delta.support)
         g = self.grid
         bad = _kernels.stencil(X, g.h, g.x0, g.y0, self.delta.kid, self.delta.support,
-                               g.periodic_y, g.nx, g.ny, st.W, st.I, st.band)
+                               g.periodic_y, g.nx, g.ny, st.W, st.I)
         if bad >= 0:
             self._raise_bad_marker(X, bad)
         return st
@@ -110,8 +111,8 @@ class IBCoupling:
         if st.n == 0:
             out.fill(0.0)
         else:
-            _kernels.spread_stencil(st.W, st.I, st.band, F, out, 1.0 / (g.h * g.h),
-                                    self.delta.support, g.periodic_y, False)
+            _kernels.spread_stencil(st.W, st.I, F, out, 1.0 / (g.h * g.h), self.delta.support,
+                                    False, numba.get_num_threads())
         return out
 
     def interpolate(self, u: np.ndarray, X: np.ndarray, out: "np.ndarray | None" = None,

@@ -104,7 +104,7 @@ def test_float32_grids(kernel):
 @pytest.mark.parametrize("kernel", KERNELS, ids=IDS)
 def test_tiny_periodic_grid(kernel):
     """Grids smaller than the stencil: nodes repeat (periodic images add up)."""
-    ny, nx = 5, 3  # fewer than two bands -> serial path; nx < support
+    ny, nx = 5, 3  # fewer rows than threads' parts may ask for; nx < support
     rng = np.random.default_rng(4000 + kernel.kid)
     X = _markers(rng, kernel, 50, ny, nx, True)
     F = rng.normal(size=X.shape)
@@ -220,12 +220,11 @@ def test_spread_thread_count_independent(kernel, periodic_y):
     nmax = numba.config.NUMBA_NUM_THREADS
     if nmax < 2:
         pytest.skip("numba has a single thread")
-    ny, nx = 64, 40  # many bands
+    ny, nx = 64, 40
     rng = np.random.default_rng(10_000 + kernel.kid)
     X = _markers(rng, kernel, 3000, ny, nx, periodic_y)
-    # cluster half the markers on band boundaries to provoke any race
-    X[:1500, 1] = Y0 + H * (kernel.support * rng.integers(1, ny // kernel.support - 1, 1500)
-                            + rng.uniform(-0.5, 0.5, 1500))
+    # cluster half the markers on the boundaries of 2, 4 and 8 row parts to provoke any race
+    X[:1500, 1] = Y0 + H * (8 * rng.integers(1, 7, 1500) + rng.uniform(-2.5, 0.5, 1500))
     if not periodic_y:
         assert K.support_rows_ok(X, H, Y0, ny, kernel.support)
     F = rng.normal(size=X.shape)
@@ -245,8 +244,9 @@ def test_spread_thread_count_independent(kernel, periodic_y):
 
 
 @pytest.mark.parametrize("ny", [8, 9, 12, 16, 20, 22, 27, 36, 44])
-def test_band_counts_periodic(ny):
-    """Even/odd/short band layouts across the periodic wrap agree with the reference."""
+def test_periodic_seam_heights(ny):
+    """Stencils across the periodic y seam, for even, odd and short grid heights, agree with the
+    reference."""
     kernel = DELTA_KERNELS["peskin4"]
     nx = 12
     rng = np.random.default_rng(11_000 + ny)
@@ -334,52 +334,60 @@ def test_stencil_weight_fast_paths(kernel):
         np.testing.assert_allclose(w[:, 0], ref, rtol=0, atol=4e-16)
 
 
-@pytest.mark.parametrize("periodic_y", PERIODIC, ids=PER_IDS)
-def test_band_blocks_are_race_free(periodic_y):
-    """Structural check of the parallel spread (ibframe._kernels.spread_stencil): for every grid
-    height, support and random marker loads, the rows that different blocks may write in one
-    phase are disjoint, and every row is cleared exactly once, before anyone writes it."""
+def test_row_parts_partition_the_rows_by_load():
+    """The spread's row parts (ibframe._kernels._row_parts) cover [0, ny) in order, and hold about
+    equal numbers of stencils (here to the sampling and one row's worth), for every grid height
+    and part count, with rejected markers not counted."""
     rng = np.random.default_rng(13_000)
-    for support in (1, 2, 3, 4, 5, 6, 8):
-        for ny in range(1, 130):
-            nb, bh = K.band_layout(ny, support, periodic_y)
-            assert nb >= 1 and bh >= 1
-            if nb > 1:
-                assert bh >= support
-                assert ny - (nb - 1) * bh >= support
-            nblk = min(K._MAX_BLOCKS, nb // 2) if nb >= 4 else 1
-            load = rng.integers(0, 50, nb) * (rng.random(nb) < 0.7)
-            bounds = K._band_blocks(load, nb, nblk)
-            assert bounds[0] == 0 and bounds[-1] == nb
-            if nblk > 1:
-                assert np.all(np.diff(bounds) >= 2), (ny, support, bounds)
+    for ny in range(1, 90):
+        for nparts in (1, 2, 3, 4, 7, 16):
+            n = int(rng.integers(0, 20_000))
+            I = np.stack([rng.integers(-1, 5, n), rng.integers(0, ny, n)])
+            b = K._row_parts(I, ny, nparts)
+            assert b.shape == (nparts + 1,) and b[0] == 0 and b[-1] == ny
+            assert np.all(np.diff(b) >= 0)
+            ok = I[0] >= 0
+            if nparts > 1 and ok.sum() > 5000 and ny >= 4 * nparts:
+                counts = np.histogram(I[1, ok], bins=b)[0]
+                row = np.bincount(I[1, ok], minlength=ny).max()
+                assert counts.max() <= ok.sum() / nparts + row + 0.06 * ok.sum(), (ny, nparts, b)
 
-            def end(b):
-                return ny if b >= nb - 1 else (b + 1) * bh
 
-            def rows_of(b):      # rows band b's markers may write
-                r = np.arange(b * bh, end(b) - 1 + support)
-                return set((r % ny) if periodic_y else r[r < ny])
-
-            zeroed_p1 = []
-            for t in range(nblk):
-                z = set(range((bounds[t] + 1) * bh, end(bounds[t + 1])))
-                if periodic_y and bounds[t + 1] == nb:
-                    z |= set(range(0, end(0)))
-                zeroed_p1.append(z)
-            written_p1 = [set().union(*[rows_of(b) for b in range(bounds[t] + 1, bounds[t + 1])])
-                          for t in range(nblk)]
-            written_p2 = [rows_of(bounds[t]) for t in range(nblk)]
-            for t in range(nblk):
-                assert written_p1[t] <= zeroed_p1[t], (ny, support, t)
-                for u in range(t + 1, nblk):
-                    assert not (written_p1[t] & written_p1[u]), (ny, support, t, u)
-                    assert not (written_p2[t] & written_p2[u]), (ny, support, t, u)
-                    assert not (zeroed_p1[t] & zeroed_p1[u])
-            zero_p2 = set(range(0, end(0))) if not periodic_y else set()
-            allz = set().union(*zeroed_p1)
-            assert not (allz & zero_p2) and (allz | zero_p2) == set(range(ny)), (ny, support)
-            assert sum(len(z) for z in zeroed_p1) + len(zero_p2) == ny
+@pytest.mark.parametrize("periodic_y", PERIODIC, ids=PER_IDS)
+@pytest.mark.parametrize("kernel", KERNELS, ids=IDS)
+def test_spread_bitwise_independent_of_parts(kernel, periodic_y):
+    """The row-parallel spread gives the same bits for any number of row parts (each node gets its
+    contributions in marker order, on either path), also with the markers crowded onto the part
+    boundaries and across the periodic seam, for 1 and all threads; and equals the reference."""
+    ny, nx = 40, 33
+    rng = np.random.default_rng(16_000 + kernel.kid)
+    X = _markers(rng, kernel, 4000, ny, nx, periodic_y)
+    edge = rng.integers(1, 8, 2000) * ny // 8          # boundaries of 2, 4 and 8 parts
+    X[:2000, 1] = Y0 + H * (edge + rng.uniform(-2.5, 0.5, 2000))
+    if periodic_y:
+        X[2000:2500, 1] = Y0 + H * rng.uniform(ny - 2.5, ny + 0.5, 500)
+    W, I = K.stencil_buffers(len(X), kernel.support)
+    if K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, periodic_y, nx, ny, W, I) != -1:
+        keep = I[0] >= 0
+        X = X[keep]
+        W, I = K.stencil_buffers(len(X), kernel.support)
+        assert K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, periodic_y, nx, ny, W, I) == -1
+    F = rng.normal(size=X.shape)
+    old = numba.get_num_threads()
+    outs = []
+    try:
+        for nt in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+            numba.set_num_threads(nt)
+            for nparts in (1, 2, 3, 4, 8, 13, ny, 5 * ny):
+                out = rng.normal(size=(2, ny, nx))          # garbage: must be overwritten
+                K.spread_stencil(W, I, F, out, 1 / H ** 2, kernel.support, False, nparts)
+                outs.append(out)
+    finally:
+        numba.set_num_threads(old)
+    for o in outs[1:]:
+        assert np.array_equal(o, outs[0])
+    ref = _spread(X, F, (2, ny, nx), kernel, periodic_y, fn=K.spread_reference)
+    np.testing.assert_allclose(outs[0], ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
 
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=IDS)
@@ -394,15 +402,15 @@ def test_stencil_rejects_exactly_the_invalid_markers(kernel):
     X[40, 0] = np.nan
     X[41, 1] = np.inf
     X[150, 1] = Y0 + (ny + 0.5) * H
-    W, I, band = K.stencil_buffers(len(X), kernel.support)
-    first = K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, False, nx, ny, W, I, band)
+    W, I = K.stencil_buffers(len(X), kernel.support)
+    first = K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, False, nx, ny, W, I)
     assert first == 17
     assert sorted(np.flatnonzero(I[0] < 0)) == bad
     good = np.setdiff1d(np.arange(len(X)), bad)
     assert np.all([K.support_rows_ok(X[k:k + 1], H, Y0, ny, kernel.support) for k in good])
     F = rng.normal(size=X.shape)
     out = np.zeros((2, ny, nx))
-    K.spread_stencil(W, I, band, F, out, 1 / H ** 2, kernel.support, False, False)
+    K.spread_stencil(W, I, F, out, 1 / H ** 2, kernel.support, False, 2)
     ref = _spread(X[good], F[good], (2, ny, nx), kernel, False, fn=K.spread_reference)
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
     u = rng.normal(size=(2, ny, nx))
@@ -412,34 +420,8 @@ def test_stencil_rejects_exactly_the_invalid_markers(kernel):
     np.testing.assert_allclose(U[good], _interp(u, X[good], kernel, False, fn=K.interpolate_reference),
                                rtol=0, atol=1e-12 * np.max(np.abs(u)))
     # periodic y: only the non-finite ones
-    first = K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, True, nx, ny, W, I, band)
+    first = K.stencil(X, H, X0, Y0, kernel.kid, kernel.support, True, nx, ny, W, I)
     assert first == 40 and sorted(np.flatnonzero(I[0] < 0)) == [40, 41]
-
-
-def test_spread_overwrites_and_is_bitwise_thread_independent():
-    """spread_stencil without accumulate clears the grid itself (fused, per band), and gives the
-    same bits for 1 and all threads (the blocks do not depend on the thread count)."""
-    kernel = DELTA_KERNELS["cosine4"]
-    ny, nx = 130, 70
-    rng = np.random.default_rng(15_000)
-    X = _markers(rng, kernel, 5000, ny, nx, False)
-    F = rng.normal(size=X.shape)
-    W, I, band = K.stencil_buffers(len(X), 4)
-    assert K.stencil(X, H, X0, Y0, 0, 4, False, nx, ny, W, I, band) == -1
-    ref = _spread(X, F, (2, ny, nx), kernel, False, fn=K.spread_reference)
-    old = numba.get_num_threads()
-    outs = []
-    try:
-        for nt in sorted({1, numba.config.NUMBA_NUM_THREADS}):
-            numba.set_num_threads(nt)
-            out = rng.normal(size=(2, ny, nx))          # garbage: must be overwritten
-            K.spread_stencil(W, I, band, F, out, 1 / H ** 2, 4, False, False)
-            outs.append(out)
-    finally:
-        numba.set_num_threads(old)
-    np.testing.assert_allclose(outs[0], ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
-    for o in outs[1:]:
-        assert np.array_equal(o, outs[0])
 
 
 def test_advance_markers_matches_numpy():
