@@ -310,6 +310,39 @@ def _dot4x4(typingctx, arr, p, stride, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
     return sig, codegen
 
 
+@intrinsic
+def _prefetch_rows(typingctx, arr, p, q, stride):
+    """Prefetch the 4-element rows ``p + b*stride`` and ``q + b*stride``, b = 0..3, of a flat
+    float array for reading (llvm.prefetch: a hint, never a fault, so an offset outside the
+    array is harmless)."""
+    if not _float_array(arr):
+        return None
+    sig = types.void(arr, types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        from numba.core import cgutils
+        arrv, p, q, stride = args
+        data = context.make_array(signature.args[0])(context, builder, arrv).data
+        i8p = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, _I32, _I32, _I32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
+        flags = [ir.Constant(_I32, 0), ir.Constant(_I32, 3), ir.Constant(_I32, 1)]  # read, keep
+        for base in (p, q):
+            for b in range(4):
+                off = builder.add(base, builder.mul(stride, ir.Constant(stride.type, b)))
+                builder.call(fn, [builder.bitcast(builder.gep(data, [off]), i8p)] + flags)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: prefetch distance in markers of the interpolation loop: the stencil rows of marker
+#: k + _AHEAD are requested while marker k is gathered (the pattern along a membrane defeats the
+#: hardware prefetcher). Measured on the seed's 40 % scene, interleaved A/B runs: interpolation
+#: 179 -> 164 us; the spread gains nothing from it (read or write hints, distance 16 or 48).
+_AHEAD = 16
+
+
 # ---------------------------------------------------------------------------
 # stencils: weights and first indices of every marker, computed once per position
 # ---------------------------------------------------------------------------
@@ -556,6 +589,9 @@ def interpolate_stencil(W, I, u, support, out):
     ny = u.shape[1]
     nx = u.shape[2]
     for k in prange(n):
+        ka = min(k + _AHEAD, n - 1)
+        pa = I[1, ka] * nx + I[0, ka]
+        _prefetch_rows(u, pa, pa + ny * nx, nx)
         i0 = I[0, k]
         j0 = I[1, k]
         if i0 < 0:
