@@ -25,7 +25,10 @@ import numba as nb
 import numpy as np
 
 
-_JIT = dict(cache=True, error_model="numpy")   # no zero-division checks: they stop vectorising
+# no zero-division checks (they stop vectorising); fused multiply-add and x / y as x * (1 / y)
+# allowed (measured 161 -> 138 us on the seed's 40 % scene; forces change by round-off only,
+# 1e-15 of the largest), never 'nnan' / 'ninf' (non-finite markers must stay visible)
+_JIT = dict(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
 
 # atan(u) = u P(u^2) on |u| <= tan(pi/8): P interpolates atan(sqrt(z))/sqrt(z) at 11 Chebyshev
 # nodes of [0, tan(pi/8)^2] (computed in 40-digit arithmetic; max error 1 ulp of atan)

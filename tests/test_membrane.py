@@ -142,7 +142,7 @@ def test_libm_free_atan2_matches_numpy():
     vectorises) agrees with numpy.arctan2 to a few ulp over all quadrants and 25 decades."""
     import numba as nb
 
-    @nb.njit(error_model="numpy")
+    @nb.njit(**{k: v for k, v in _kernels._JIT.items() if k != "cache"})  # the kernels' flags
     def run(y, x, out):
         for k in range(y.shape[0]):
             out[k] = _kernels._atan2(y[k], x[k])
