@@ -29,11 +29,21 @@ Speed (the seed's 350 x 700 lattice with 38,780 markers: ``ibframe bench coupled
 --------------------------------------------------------------------------------------
 * The stencil loop is branch-free and structure-of-arrays (W is (2 support, N)), so LLVM
   vectorises it; the cosine weights come from one Taylor-series cos/sin pair per direction
-  (``_cos_sin_half_pi``), no libm call.
+  (``_cos_sin_half_pi``), no libm call; fused multiply-add allowed (``_STENCIL_FASTMATH``).
 * The 4 x 4 stencil of a marker is added (gathered) as four 4-wide vector operations per
-  component (``_axpy4x4``, ``_dot4x4``: LLVM vector IR through numba intrinsics).
+  component (``_axpy4x4``, ``_dot4x4``: LLVM vector IR through numba intrinsics); the
+  interpolation prefetches the rows of the marker ``_AHEAD`` places on.
 * Per-marker code is written out in the loops: a numba-inlined helper that takes arrays costs
   a reference-count pair per call, more than the arithmetic.
+* Tried and measured slower or no faster (A/B, same process): weights stored per marker
+  (array-of-structures, or blocks of 8 markers) -- the stencil loop then no longer vectorises;
+  weights recomputed in the spread / interpolation from the offsets or from (cos, sin); the
+  stencil's passes fused; 512-bit vectors; x and y force components interleaved per node (the
+  bare traffic only 10 % lower, for a change of every solver's layout); prefetching in the
+  spread.
+* ``probe_scatter4`` / ``probe_gather4`` / ``probe_clear`` measure the floor under the spread
+  and the interpolation: the same vector row updates at the same stencils, without weights,
+  stencil or race protection (``ibframe bench coupled``, ``floor_seconds``).
 
 Parallel strategy of the spread (a scatter-add): the rows are owned
 ----------------------------------------------------------------------
