@@ -9,7 +9,8 @@ scheme. Reported (seconds):
   stencils (computed once per step, shared by spreading and interpolation), membrane forces,
   spreading, the fluid step with the IB force, interpolation, the marker move. The median over
   blocks of steps (the machine is noisy).
-* ``isolated_seconds``: each part alone, repeated on the same state (warm caches).
+* ``isolated_seconds``: each part alone, repeated on the same state (warm caches), the same
+  statistic (median over blocks).
 * ``floor_seconds``: the bare memory traffic of spreading and interpolation at these markers'
   stencils, weights held at 1/4 (no weights loaded, no stencil, no forces, no race protection;
   :func:`ibframe._kernels.probe_scatter4`), and the clearing of the force grid: what no
@@ -48,10 +49,10 @@ def _timeit(fn, k):
     return (time.perf_counter() - t0) / k
 
 
-def _best(fn, k, blocks=3):
-    """Fastest of ``blocks`` means over k calls (isolated timings: noise only adds time)."""
+def _median_time(fn, k, blocks=5):
+    """Median of ``blocks`` means over k calls each (the statistic of the in-step split)."""
     fn()
-    return min(_timeit(fn, k) for _ in range(blocks))
+    return statistics.median(_timeit(fn, k) for _ in range(blocks))
 
 
 class _PhaseClock:
@@ -120,26 +121,29 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     X = st.X
     k = max(5, steps // 2)
     F = st.forces(X, S.t)
-    iso = {"forces": _best(lambda: st.forces(X, S.t), k)}
+    iso = {"forces": _median_time(lambda: st.forces(X, S.t), k)}
     sten = C.stencil(X)
-    iso["stencil"] = _best(lambda: C.stencil(X), k)
+    iso["stencil"] = _median_time(lambda: C.stencil(X), k)
     f = C.spread(X, F, stencil=sten)
-    iso["spread"] = _best(lambda: C.spread(X, F, stencil=sten), k)
+    iso["spread"] = _median_time(lambda: C.spread(X, F, stencil=sten), k)
     f = f.copy()
-    iso["fluid"] = _best(lambda: S.step(f, want_velocity=True), k)
+    iso["fluid"] = _median_time(lambda: S.step(f, want_velocity=True), k)
     u = S.velocity()
-    iso["interpolate"] = _best(lambda: C.interpolate(u, X, stencil=sten), k)
-    iso["fluid_without_ib"] = _best(lambda: S.step(None, want_velocity=False), k)
+    iso["interpolate"] = _median_time(lambda: C.interpolate(u, X, stencil=sten), k)
+    U = C.interpolate(u, X, stencil=sten)
+    Xs = X.copy()
+    iso["advance"] = _median_time(lambda: C.advance(Xs, U, S.dt, out=Xs), k)
+    iso["fluid_without_ib"] = _median_time(lambda: S.step(None, want_velocity=False), k)
 
     # the floor: bare memory traffic at the same stencils
     g = S.ib_grid
     nthreads = int(numba.get_num_threads())
     P = _kernels.fast_offsets(sten.I, C.delta.support, g.nx, g.ny)
     buf = np.zeros_like(f)
-    U = np.empty_like(F)
-    floor = {"spread_bare": _best(lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k),
-             "interpolate_bare": _best(lambda: _kernels.probe_gather4(P, u, U), k),
-             "clear": _best(lambda: _kernels.probe_clear(buf), k)}
+    Ub = np.empty_like(F)
+    floor = {"spread_bare": _median_time(lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k),
+             "interpolate_bare": _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k),
+             "clear": _median_time(lambda: _kernels.probe_clear(buf), k)}
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "grid": [g.nx, g.ny - 2 * g.pad],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
@@ -151,8 +155,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             "ib_seconds": ib, "ib_over_fluid_step": ib / split["fluid"],
             "target_ib_over_fluid_step": 0.5,
             "isolated_seconds": iso,
-            "isolated_ib_over_fluid_step": sum(iso[p] for p in IB_PHASES if p in iso)
-            / iso["fluid"],
+            "isolated_ib_over_fluid_step": sum(iso[p] for p in IB_PHASES) / iso["fluid"],
             "floor_seconds": floor,
             "floor_over_fluid_step": sum(floor.values()) / iso["fluid"],
             "warnings": sim.warnings}

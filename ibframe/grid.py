@@ -92,8 +92,18 @@ def fill_ghosts_odd(u: np.ndarray, ghost: int, wall_bottom, wall_top) -> None:
     if ghost == 0:
         return
     ny = u.shape[1]
-    w = np.empty((u.shape[0], 1, 1))
-    w[:, 0, 0] = [2.0 * float(v) for v in wall_bottom]
-    np.subtract(w, u[:, ghost:2 * ghost][:, ::-1], out=u[:, :ghost])    # whole blocks: one
-    w[:, 0, 0] = [2.0 * float(v) for v in wall_top]                      # call per side
-    np.subtract(w, u[:, ny - 2 * ghost:ny - ghost][:, ::-1], out=u[:, ny - ghost:])
+    if ny >= 3 * ghost:
+        # at least `ghost` interior rows: every image row is interior, so each side is one call
+        w = np.empty((u.shape[0], 1, 1), dtype=u.dtype)     # 2 U_wall in u's precision, as
+        w[:, 0, 0] = [2.0 * float(v) for v in wall_bottom]  # the row-by-row form rounds it
+        np.subtract(w, u[:, ghost:2 * ghost][:, ::-1], out=u[:, :ghost])
+        w[:, 0, 0] = [2.0 * float(v) for v in wall_top]
+        np.subtract(w, u[:, ny - 2 * ghost:ny - ghost][:, ::-1], out=u[:, ny - ghost:])
+        return
+    # a channel thinner than the ghost rows: images of ghost rows, filled row by row, sides
+    # alternating (the outer rows then reflect the freshly filled inner ones)
+    for c in range(u.shape[0]):
+        ub, ut = float(wall_bottom[c]), float(wall_top[c])
+        for k in range(ghost):
+            u[c, ghost - 1 - k, :] = 2.0 * ub - u[c, ghost + k, :]
+            u[c, ny - ghost + k, :] = 2.0 * ut - u[c, ny - ghost - 1 - k, :]

@@ -19,3 +19,7 @@ def test_bench_coupled_report_is_consistent():
     assert set(floor) == {"spread_bare", "interpolate_bare", "clear"}
     assert math.isclose(r["floor_over_fluid_step"],
                         sum(floor.values()) / r["isolated_seconds"]["fluid"], rel_tol=1e-12)
+    iso = r["isolated_seconds"]
+    assert set(IB_PHASES) <= set(iso)
+    assert math.isclose(r["isolated_ib_over_fluid_step"],
+                        sum(iso[p] for p in IB_PHASES) / iso["fluid"], rel_tol=1e-12)

@@ -126,3 +126,30 @@ def test_float32_matches_float64():
     # populations ~0.1 stored with eps32 = 6e-8 against a lattice velocity of 2.6e-4: a relative
     # velocity round-off of ~2e-4 per step, measured 1.7e-3 after 200 steps
     assert np.max(np.abs(r["float32"] - r["float64"])) / scale < 3e-3
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_fill_ghosts_odd_is_the_row_by_row_reflection(dtype):
+    """ibframe.grid.fill_ghosts_odd (one call per side when the channel has >= ghost interior
+    rows) gives the same bits as the definition, ghost row g-1-k = 2 U_wall - row g+k filled row
+    by row with the sides alternating -- also for channels thinner than the ghost rows (then
+    the outer ghosts reflect inner ghosts) -- and pairs average to the wall velocity."""
+    from ibframe.grid import fill_ghosts_odd
+    rng = np.random.default_rng(3)
+    wb, wt = (0.1, -0.2), (0.3, 0.05)
+    for ghost in (1, 2, 3):
+        for ny in range(2 * ghost + 1, 4 * ghost + 3):
+            u = rng.standard_normal((2, ny, 5)).astype(dtype)
+            ref = u.copy()
+            for c in range(2):
+                for k in range(ghost):
+                    ref[c, ghost - 1 - k] = 2.0 * wb[c] - ref[c, ghost + k]
+                    ref[c, ny - ghost + k] = 2.0 * wt[c] - ref[c, ny - ghost - 1 - k]
+            fill_ghosts_odd(u, ghost, wb, wt)
+            assert u.dtype == dtype and np.array_equal(u, ref), (ghost, ny)
+            if ny >= 3 * ghost:
+                tol = 1e-6 if dtype == np.float32 else 1e-15
+                for c in range(2):
+                    assert np.allclose((u[c, ghost - 1] + u[c, ghost]) / 2, wb[c], atol=tol)
+                    assert np.allclose((u[c, ny - ghost] + u[c, ny - ghost - 1]) / 2, wt[c],
+                                       atol=tol)
