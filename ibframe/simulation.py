@@ -192,7 +192,7 @@ class Simulation:
                                   f"step became unstable){hint}")
         if self.cells is not None:
             sl = self._cell_rows
-            lam = self.cells.edge_stretch(X[sl])
+            area, lam = self.cells.areas_and_stretch(X[sl])
             i_edge = int(np.argmax(lam))
             if lam[i_edge] > self.scene.ib.max_stretch:
                 i = int(np.searchsorted(self.cells.offsets, i_edge, side="right") - 1)
@@ -200,7 +200,6 @@ class Simulation:
                 raise SimulationError(f"{head}: cells[{i}] ({c.kind}): membrane stretched to "
                                       f"lambda = {lam[i_edge]:.3g} > ib.max_stretch = "
                                       f"{self.scene.ib.max_stretch:g}{hint}")
-            area = self.cells.areas(X[sl])
             change = np.abs(area / self._area0 - 1)
             i = int(np.argmax(change))
             if change[i] > self.scene.ib.max_area_change:

@@ -182,6 +182,54 @@ def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, wor
             out[s + k, 1] = fy[k]
 
 
+@nb.njit(parallel=True, **_JIT)
+def areas_and_stretch(X, offsets, L0, Lx, area, lam):
+    """Per cell c the enclosed area area[c] [m^2] and per edge k -> nxt[k] its stretch
+    lam[k] = |X_nxt - X_k| / L0[k] (the blow-up guard's quantities), in one pass per cell.
+
+    X : (N, 2) [m]; offsets, L0, Lx as in :func:`membrane_forces`; area : (n_cells,), lam : (N,),
+    overwritten. The area is the shoelace sum over minimum-image edges d_k taken relative to the
+    cell's first marker, r_k = d_first + ... + d_{k-1}: A = 1/2 sum_k r_k x d_k (valid for cells of
+    any width below the box length). Plain-numpy reference: :func:`areas_reference`,
+    :func:`edge_stretch_reference`."""
+    iLx = 1.0 / Lx
+    for c in nb.prange(offsets.shape[0] - 1):
+        s = offsets[c]
+        e = offsets[c + 1]
+        rx = 0.0
+        ry = 0.0
+        A = 0.0
+        for k in range(s, e):
+            kn = k + 1 if k + 1 < e else s
+            dx = X[kn, 0] - X[k, 0]
+            dx -= Lx * math.floor(dx * iLx + 0.5)
+            dy = X[kn, 1] - X[k, 1]
+            A += rx * dy - ry * dx
+            rx += dx
+            ry += dy
+            lam[k] = math.sqrt(dx * dx + dy * dy) / L0[k]
+        area[c] = 0.5 * A
+
+
+def edge_stretch_reference(X, nxt, L0, Lx):
+    """Plain-numpy reference of the stretch in :func:`areas_and_stretch`."""
+    d = _min_image(X[nxt] - X, Lx)
+    return np.hypot(d[:, 0], d[:, 1]) / L0
+
+
+def areas_reference(X, nxt, offsets, Lx):
+    """Plain-numpy reference of the areas in :func:`areas_and_stretch` (cumulative sums)."""
+    if offsets.shape[0] < 2:
+        return np.zeros(0)
+    d = _min_image(X[nxt] - X, Lx)
+    c = np.cumsum(d, axis=0)
+    start = np.repeat(offsets[:-1], np.diff(offsets))
+    base = np.where(start[:, None] > 0, c[np.maximum(start - 1, 0)], 0.0)
+    r = c - base - d          # position of marker k relative to its cell's first marker
+    cr = r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0]
+    return 0.5 * np.add.reduceat(cr, offsets[:-1])
+
+
 def _min_image(d, Lx):
     d = d.copy()
     d[:, 0] -= Lx * np.floor(d[:, 0] / Lx + 0.5)

@@ -147,22 +147,21 @@ class MembraneSet:
     def areas(self, X: np.ndarray) -> np.ndarray:
         """(n_cells,) enclosed areas [m^2]: shoelace over each cell's outline made contiguous by
         summing minimum-image edges (valid for cells of any width below the box length)."""
-        if not len(self.cells):
-            return np.zeros(0)
-        d = X[self.nxt] - X
-        d[:, 0] -= self.Lx * np.floor(d[:, 0] / self.Lx + 0.5)
-        c = np.cumsum(d, axis=0)
-        start = np.repeat(self.offsets[:-1], np.diff(self.offsets))
-        base = np.where(start[:, None] > 0, c[np.maximum(start - 1, 0)], 0.0)
-        r = c - base - d          # position of marker k relative to its cell's first marker
-        cr = r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0]
-        return 0.5 * np.add.reduceat(cr, self.offsets[:-1])
+        return self.areas_and_stretch(X)[0]
 
     def edge_stretch(self, X: np.ndarray) -> np.ndarray:
         """(N,) stretch lambda of every edge k -> nxt[k]."""
-        d = X[self.nxt] - X
-        d[:, 0] -= self.Lx * np.floor(d[:, 0] / self.Lx + 0.5)
-        return np.hypot(d[:, 0], d[:, 1]) / self.L0
+        return self.areas_and_stretch(X)[1]
+
+    def areas_and_stretch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((n_cells,) enclosed areas [m^2], (N,) edge stretches), one numba pass
+        (:func:`structures._kernels.areas_and_stretch`)."""
+        area = np.empty(len(self.cells))
+        lam = np.empty(self.n_markers)
+        if len(self.cells):
+            _kernels.areas_and_stretch(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
+                                       self.L0, self.Lx, area, lam)
+        return area, lam
 
     # -- per-cell diagnostics --------------------------------------------------------------
     def unwrapped(self, X: np.ndarray, i: int) -> np.ndarray:

@@ -243,3 +243,31 @@ def test_poiseuille_trt_magic_exact(single_thread):
     y = np.arange(ny) + 0.5
     exact = g / (2 * nu) * y * (ny - y)
     assert np.max(np.abs(v[0] - exact[:, None])) < 1e-9 * exact.max()
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_guard_stats_match_numpy(dtype):
+    """The guard's one-pass reductions (solvers.lbm._kernels.guard_stats, compiled without
+    fast-math) against numpy: the count of non-finite nodes (NaN and inf in rho or either
+    velocity component, ghost rows ignored), and max |rho - 1| and max |v|^2 over the others."""
+    tol = 1e-12 if dtype == np.float64 else 1e-6   # float32 data: the squares may round
+    rng = np.random.default_rng(21)
+    ny, nx, goff = 37, 23, 2
+    rho = (1 + 0.01 * rng.standard_normal((ny, nx))).astype(dtype)
+    vel = (0.05 * rng.standard_normal((2, ny + 2 * goff, nx))).astype(dtype)
+    vel[:, :goff] = np.nan                       # ghost rows: not looked at
+    vel[:, ny + goff:] = np.inf
+    assert K.guard_stats(rho, vel, goff) == pytest.approx(
+        (0, np.max(np.abs(rho.astype(float) - 1)),
+         np.max(vel[0, goff:ny + goff].astype(float) ** 2 + vel[1, goff:ny + goff].astype(float) ** 2)),
+        rel=tol)
+    rho[3, 4] = np.nan
+    vel[0, goff + 5, 6] = np.inf
+    vel[1, goff + 5, 6] = -np.inf                # same node: counted once
+    vel[1, goff + 9, 1] = np.nan
+    v = vel[:, goff:ny + goff].astype(float)
+    ok = np.isfinite(rho) & np.isfinite(v[0]) & np.isfinite(v[1])
+    bad, dev, u2 = K.guard_stats(rho, vel, goff)
+    assert bad == int((~ok).sum()) == 3
+    assert dev == pytest.approx(np.max(np.abs(rho[ok].astype(float) - 1)), rel=tol)
+    assert u2 == pytest.approx(np.max((v[0] ** 2 + v[1] ** 2)[ok]), rel=tol)

@@ -177,3 +177,20 @@ def test_ellipse_relaxation_case_conserves_area_and_relaxes():
             assert ratios[0] == pytest.approx(2.6 / 1.4, rel=0.02)
             assert all(b < a or b < 1.001 for a, b in zip(ratios, ratios[1:])), (scheme, ratios)
         assert max(r["final_axis_ratio"]) < 1.2, scheme         # from 1.86
+
+
+def test_guard_areas_and_stretch_match_numpy():
+    """The blow-up guard's numba pass (areas and edge stretches, structures._kernels.
+    areas_and_stretch) against the plain-numpy references, on deformed cells of which one
+    straddles the periodic x boundary, and in a box narrower than twice a cell."""
+    for m, X in [cells(0.3, seed=4),
+                 (lambda mm: (mm, mm.initial_positions()))(MembraneSet(
+                     [CellParams(kind="ellipse", center=(0.5e-6, 5e-6), axes=(2.6e-6, 1.4e-6),
+                                 spacing=H * 2, stiffness=1e-4, bending_modulus=2e-18)], 10e-6))]:
+        area, lam = m.areas_and_stretch(X)
+        ref_a = _kernels.areas_reference(X, m.nxt, m.offsets, m.Lx)
+        ref_l = _kernels.edge_stretch_reference(X, m.nxt, m.L0, m.Lx)
+        np.testing.assert_allclose(area, ref_a, rtol=1e-12)
+        np.testing.assert_allclose(lam, ref_l, rtol=1e-14)
+        assert np.array_equal(m.areas(X), area) and np.array_equal(m.edge_stretch(X), lam)
+    assert np.any(X[:, 0] < 1e-6)      # the second set straddles x = 0

@@ -80,8 +80,11 @@ are processed in ``_NCHUNK`` contiguous blocks (prange over blocks).
 
 Floating point: all arithmetic is done in the dtype of f (float32 kernels stay float32 and
 vectorise; computing float32 data in float64 registers did not vectorise and was slower).
-fastmath is on; error_model="numpy" (a zero density gives inf/nan, no exception).
+fastmath is on (not in ``guard_stats``, which must see NaN); error_model="numpy" (a zero density
+gives inf/nan, no exception).
 """
+import math
+
 import numpy as np
 import numba as nb
 from numba import prange
@@ -476,6 +479,36 @@ def moments(f, parity, walls, ub, ut, force, has_force, gx, gy, rho_out, vel_out
             rho_out[j, x] = r
             vel_out[0, j + goff, x] = vs_ * vx
             vel_out[1, j + goff, x] = vs_ * vy
+
+
+@nb.njit(parallel=True, cache=True, error_model="numpy")   # no fast-math: it must see NaN
+def guard_stats(rho, vel, goff):
+    """The blow-up guard's reductions over the lattice, one parallel pass: (number of nodes whose
+    density or velocity is not finite, max |rho - 1|, max |v|^2) over finite nodes, for rho
+    (ny, nx) and vel (2, ny + 2 goff, nx) from :func:`moments` (lattice units). Reference: the
+    numpy expressions in ``tests/test_lbm_kernels.py``."""
+    ny, nx = rho.shape
+    bad = np.zeros(ny, dtype=np.int64)
+    dev = np.zeros(ny)
+    u2 = np.zeros(ny)
+    for j in prange(ny):
+        b = 0
+        d = 0.0
+        m = 0.0
+        for x in range(nx):
+            r = float(rho[j, x])
+            vx = float(vel[0, j + goff, x])
+            vy = float(vel[1, j + goff, x])
+            w = vx * vx + vy * vy
+            if math.isfinite(r) and math.isfinite(w):
+                d = max(d, abs(r - 1.0))
+                m = max(m, w)
+            else:
+                b += 1
+        bad[j] = b
+        dev[j] = d
+        u2[j] = m
+    return int(bad.sum()), float(dev.max()) if ny else 0.0, float(u2.max()) if ny else 0.0
 
 
 @nb.njit(**_JIT)

@@ -322,14 +322,14 @@ class LBMSolver(FluidSolver):
     def guard(self) -> "str | None":
         """Non-finite populations, density deviation above lbm.max_density_deviation, or a
         lattice Mach number above min(2 max_mach, 0.5) (one moments pass)."""
-        rho, vel = self._moments()
-        if not (np.all(np.isfinite(rho)) and np.all(np.isfinite(vel))):
+        rho, vel = self._moments_ib(1.0)
+        bad, dev, u2 = _kernels.guard_stats(rho, vel, self.goff)
+        if bad:
             return "non-finite density or velocity in the lattice"
-        dev = float(np.max(np.abs(rho - 1.0)))
         if dev > self.config.max_density_deviation:
             return (f"density deviation max |rho - rho0| / rho0 = {dev:.3g} > "
                     f"lbm.max_density_deviation = {self.config.max_density_deviation:g}")
-        ma = float(np.sqrt(np.max(vel[0] ** 2 + vel[1] ** 2)) * math.sqrt(3.0))
+        ma = math.sqrt(u2) * math.sqrt(3.0)
         bound = min(2 * self.config.max_mach, 0.5)
         if ma > bound:
             return f"lattice Mach number {ma:.3g} > {bound:g} (2 x lbm.max_mach)"
