@@ -290,7 +290,9 @@ class LBMSolver(FluidSolver):
         ghost rows zero) at the current time: one moments pass."""
         cfg = self.config
         rho = np.empty((cfg.ny, cfg.nx), dtype=self.dtype)
-        vel = np.zeros((2, cfg.ny + 2 * self.goff, cfg.nx), dtype=self.dtype)
+        vel = np.empty((2, cfg.ny + 2 * self.goff, cfg.nx), dtype=self.dtype)
+        vel[:, :self.goff] = 0.0                  # the kernel writes the physical rows; a 4 MB
+        vel[:, cfg.ny + self.goff:] = 0.0         # np.zeros would cost 0.14 ms of zero-filling
         fl = self._force if self._has_force else self._dummy2
         walls = 0 if cfg.walls.periodic_y else 1
         _kernels.moments(self._f, self._parity, walls, self._ub, self._ut, fl, self._has_force,
