@@ -87,7 +87,8 @@ class FluidSolver(abc.ABC):
 
     def current_velocity(self) -> np.ndarray:
         """Physical velocity at the current time :attr:`t`, (2, ny_ib, nx) [m/s], ghost rows
-        filled (a fresh array or an internal buffer valid until the next step). Default: the
+        filled (a fresh array, or an internal or read-only buffer valid until the next step;
+        callers copy before writing). Default: the
         step velocity, when its time is the current time."""
         if self.velocity_time != self.t:
             raise NotImplementedError(f"{type(self).__name__} must implement current_velocity()")

@@ -80,7 +80,8 @@ class MidpointScheme:
     3. one fluid step under f*  (the force is held over the step: midpoint in time)
     4. X^{n+1} = X^n + dt interp((u^n + u^{n+1}) / 2, X*)
 
-    Costs one extra interpolation and, for the LBM, a moments pass per step.
+    Costs one extra interpolation and stencil and, for the LBM, a moments pass per step (the
+    velocity at the end of a step is the one the next step starts from: the LBM keeps it).
     """
 
     def step(self, solver, coupling, structures) -> None:

@@ -191,3 +191,34 @@ def test_self_intersecting_polygon_is_detected():
     eight = np.stack([np.sin(t), np.sin(t) * np.cos(t)], axis=1)   # a figure eight
     circle = np.stack([np.cos(t), np.sin(t)], axis=1)
     assert self_intersects(eight) and not self_intersects(circle)
+
+
+def test_midpoint_reuses_the_lbm_velocity_across_steps_exactly(monkeypatch):
+    """The LBM keeps current_velocity() until its state changes, so the midpoint scheme costs one
+    moments pass per step (its end-of-step velocity is the next step's start): counted here, and
+    the run is bitwise the one that recomputes it every time."""
+    from solvers.lbm import _kernels as LK
+    raw = scene([RBC | {"area_modulus": "1e-1 dyn/cm"}, PLT], ib={"scheme": "midpoint"},
+                time={"dt": "2e-8 s", "duration": "4e-7 s"})
+    runs = []
+    for fresh in (False, True):
+        sim = ibframe.build(ibframe.load_scene(raw))
+        calls = []
+        real = LK.moments
+        monkeypatch.setattr(LK, "moments", lambda *a: (calls.append(1), real(*a))[1])
+        if fresh:                              # forget the kept velocity before every step
+            step = sim.scheme.step
+
+            def forgetful(solver, coupling, structures, step=step):
+                solver._cv = None
+                step(solver, coupling, structures)
+            monkeypatch.setattr(sim.scheme, "step", forgetful)
+        n = sim.run(progress=False, output=False).steps
+        monkeypatch.setattr(LK, "moments", real)
+        runs.append((sim.structures.X.copy(), len(calls), n))
+    (X0, c0, n), (X1, c1, _) = runs
+    # (the guard and the end-of-run profile take moments passes of their own, in both runs)
+    assert n == 20 and c1 - c0 == n - 1
+    assert np.array_equal(X0, X1)
+    with pytest.raises(ValueError):
+        sim.solver.current_velocity()[0, 0, 0] = 1.0        # read-only

@@ -157,6 +157,8 @@ class LBMSolver(FluidSolver):
         self._dummy1 = np.zeros((1, 1), dtype=self.dtype)
         self._has_force = 0
         self._vel_valid = False
+        self._version = 0      # bumped by every change of state (the current_velocity cache)
+        self._cv = None
         self._vel_time = 0.0
         self._g_lat = tuple(c / u.force_density for c in config.body_force)
         self._ub = config.walls.bottom_velocity[0] / u.velocity
@@ -224,6 +226,7 @@ class LBMSolver(FluidSolver):
         self.t = 0.0
         self.step_count = 0
         self._vel_valid = False
+        self._version += 1
 
     def step(self, force=None, want_velocity: bool = True) -> None:
         """One LBM step (fused stream-collide; AA pattern even/odd by step parity)."""
@@ -243,6 +246,7 @@ class LBMSolver(FluidSolver):
         self.step_count += 1
         self.t = self.step_count * self.dt
         self._vel_valid = bool(wm)
+        self._version += 1
         if wm:
             w = self.config.walls
             fill_ghosts_odd(self._vel_phys, self.goff, w.bottom_velocity, w.top_velocity)
@@ -266,6 +270,7 @@ class LBMSolver(FluidSolver):
         self._force = self._force_own
         for k in self._SCALARS:
             setattr(self, k, type(getattr(self, k))(state[k]))
+        self._version += 1
 
     def velocity(self) -> np.ndarray:
         if not self._vel_valid:
@@ -279,10 +284,16 @@ class LBMSolver(FluidSolver):
 
     def current_velocity(self) -> np.ndarray:
         """Guo velocity at the current time t (moments pass, corrected with the last force), on
-        the IB grid with ghost rows filled [m/s]."""
+        the IB grid with ghost rows filled [m/s]. Read-only, and kept until the state changes:
+        the midpoint scheme asks for it at the end of one step and at the start of the next,
+        which then costs no second moments pass."""
+        if self._cv is not None and self._cv[0] == self._version:
+            return self._cv[1]
         _, vel = self._moments_ib(self._vs)
         w = self.config.walls
         fill_ghosts_odd(vel, self.goff, w.bottom_velocity, w.top_velocity)
+        vel.flags.writeable = False
+        self._cv = (self._version, vel)
         return vel
 
     def _moments_ib(self, vs: float):
