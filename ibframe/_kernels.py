@@ -690,9 +690,7 @@ def probe_gather4(P, u, out):
 def probe_clear(out):
     """out[...] = 0 in parallel over rows (the clearing the spread fuses into its row parts)."""
     for j in prange(out.shape[1]):
-        for c in range(out.shape[0]):
-            for i in range(out.shape[2]):
-                out[c, j, i] = 0.0
+        _zero_rows(out, j, j + 1)
 
 
 def fast_offsets(I: np.ndarray, support: int, nx: int, ny: int) -> np.ndarray:
@@ -735,8 +733,7 @@ def spread(X, F, out, h, x0, y0, kid, support, periodic_y):
     rows leave [0, ny) contributes nothing (the coupling rejects such markers first).
     """
     W, I = _stencil_of(X, h, x0, y0, kid, support, periodic_y, out)
-    if X.shape[0]:
-        spread_stencil(W, I, F, out, 1.0 / (h * h), support, True, numba.get_num_threads())
+    spread_stencil(W, I, F, out, 1.0 / (h * h), support, True, numba.get_num_threads())
 
 
 def interpolate(u, X, h, x0, y0, kid, support, periodic_y, out):
@@ -747,8 +744,7 @@ def interpolate(u, X, h, x0, y0, kid, support, periodic_y, out):
     :func:`spread`.
     """
     W, I = _stencil_of(X, h, x0, y0, kid, support, periodic_y, u)
-    if X.shape[0]:
-        interpolate_stencil(W, I, u, support, out)
+    interpolate_stencil(W, I, u, support, out)
 
 
 # ---------------------------------------------------------------------------

@@ -108,11 +108,8 @@ class IBCoupling:
         if F.shape != (st.n, 2):
             raise ValueError(f"forces must have shape ({st.n}, 2), got {F.shape}")
         g = self.grid
-        if st.n == 0:
-            out.fill(0.0)
-        else:
-            _kernels.spread_stencil(st.W, st.I, F, out, 1.0 / (g.h * g.h), self.delta.support,
-                                    False, numba.get_num_threads())
+        _kernels.spread_stencil(st.W, st.I, F, out, 1.0 / (g.h * g.h), self.delta.support, False,
+                                numba.get_num_threads())
         return out
 
     def interpolate(self, u: np.ndarray, X: np.ndarray, out: "np.ndarray | None" = None,
@@ -129,6 +126,5 @@ class IBCoupling:
             raise ValueError(f"u must have shape {(2,) + self.grid.shape}, got {u.shape}")
         if out is None:
             out = np.empty((st.n, 2), dtype=np.float64)
-        if st.n:
-            _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out)
+        _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out)
         return out

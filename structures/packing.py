@@ -90,9 +90,9 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
             if T is not None:
                 # every 8th marker first: most tries are rejected, and the rejection is the
                 # same (the full test only runs when the sample passes)
-                if (np.isfinite(T.query(wrapped(P[::8]), k=1, distance_upper_bound=gap)[0]).any()
-                        or np.isfinite(T.query(wrapped(P), k=1,
-                                               distance_upper_bound=gap)[0]).any()):
+                Q = wrapped(P)
+                if (np.isfinite(T.query(Q[::8], k=1, distance_upper_bound=gap)[0]).any()
+                        or np.isfinite(T.query(Q, k=1, distance_upper_bound=gap)[0]).any()):
                     continue
                 Ly_c = None if walls else width
                 if any(_contains(c0, p0, r0, cx, cy, P, r_out, Lx, Ly_c) for c0, p0, r0 in placed):
