@@ -17,6 +17,11 @@ def get_scheme(name: str):
     return _SCHEMES[name]()
 
 
+def available_schemes() -> list[str]:
+    """Names of the registered IB time schemes, in registration order."""
+    return list(_SCHEMES)
+
+
 def _own(X):
     """X itself when the markers can be moved in place (X^n is not needed after the move), else
     None (a new array)."""
