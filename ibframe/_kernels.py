@@ -41,9 +41,6 @@ Speed (the seed's 350 x 700 lattice with 38,780 markers: ``ibframe bench coupled
   stencil's passes fused; 512-bit vectors; x and y force components interleaved per node (the
   bare traffic only 10 % lower, for a change of every solver's layout); prefetching in the
   spread.
-* ``probe_scatter4`` / ``probe_gather4`` / ``probe_clear`` measure the floor under the spread
-  and the interpolation: the same vector row updates at the same stencils, without weights,
-  stencil or race protection (``ibframe bench coupled``, ``floor_seconds``).
 
 Parallel strategy of the spread (a scatter-add): the rows are owned
 ----------------------------------------------------------------------
@@ -93,10 +90,6 @@ __all__ = [
     "interpolate_reference",
     "support_rows_ok",
     "stencil_first",
-    "probe_scatter4",
-    "probe_gather4",
-    "probe_clear",
-    "fast_offsets",
 ]
 
 #: kernel ids implemented by :func:`phi` (must match ibframe.delta registrations)
@@ -638,68 +631,6 @@ def advance_markers(X, U, dt, Lx, out):
             if r < 0.0:
                 r += Lx
             out[k, 0] = r
-
-
-# ---------------------------------------------------------------------------
-# memory-traffic probes (``ibframe bench coupled``: the floor under spreading and interpolation)
-# ---------------------------------------------------------------------------
-
-
-@njit(parallel=True, cache=True, fastmath=False)
-def probe_scatter4(P, F, out, nparts):
-    """Floor probe of the 4-point spread (eq. 8): for every marker with P[k] >= 0 the same 2 x 4
-    row updates of 4 adjacent nodes as :func:`spread_stencil`, at the node offset P[k] = first
-    row * nx + first column of its stencil, but with every weight 1/4 (no weights loaded, no
-    stencil, no row parts):
-
-        out[c, j0 + b, i0 + a] += F[k, c] / 16,   a, b in 0..3.
-
-    ``nparts`` contiguous parts of the marker range run concurrently *without* protection
-    against races, so the sum is exact only for nparts == 1 (the test); for timing only. out :
-    (2, ny, nx) float64 or float32, added to; F : (N, 2) float64."""
-    n = P.shape[0]
-    ny = out.shape[1]
-    nx = out.shape[2]
-    for t in prange(nparts):
-        for k in range(t * n // nparts, (t + 1) * n // nparts):
-            p = P[k]
-            if p >= 0:
-                _axpy4x4(out, p, p + ny * nx, nx, F[k, 0], F[k, 1], 0.25, 0.25, 0.25, 0.25,
-                         0.25, 0.25, 0.25, 0.25)
-
-
-@njit(parallel=True, cache=True, fastmath=False)
-def probe_gather4(P, u, out):
-    """Floor probe of the 4-point interpolation (eq. 9): out[k, c] = sum of u[c] over marker k's
-    4 x 4 stencil nodes / 16 (P as in :func:`probe_scatter4`; 0 where P[k] < 0), i.e. the loads
-    of :func:`interpolate_stencil` without the weights."""
-    ny = u.shape[1]
-    nx = u.shape[2]
-    for k in prange(P.shape[0]):
-        p = P[k]
-        if p >= 0:
-            out[k, 0] = _dot4x4(u, p, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25)
-            out[k, 1] = _dot4x4(u, p + ny * nx, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25,
-                                0.25)
-        else:
-            out[k, 0] = 0.0
-            out[k, 1] = 0.0
-
-
-@njit(parallel=True, cache=True, fastmath=False)
-def probe_clear(out):
-    """out[...] = 0 in parallel over rows (the clearing the spread fuses into its row parts)."""
-    for j in prange(out.shape[1]):
-        _zero_rows(out, j, j + 1)
-
-
-def fast_offsets(I: np.ndarray, support: int, nx: int, ny: int) -> np.ndarray:
-    """(N,) flat node offset first row * nx + first column of each 4 x 4 stencil that lies inside
-    the (ny, nx) grid without wrapping (the fast path of the kernels), -1 for the others
-    (I from :func:`stencil`)."""
-    i0, j0 = I[0], I[1]
-    ok = (support == 4) & (i0 >= 0) & (i0 + support <= nx) & (j0 + support <= ny)
-    return np.where(ok, j0 * nx + i0, -1).astype(np.int64)
 
 
 # ---------------------------------------------------------------------------
