@@ -4,7 +4,7 @@ Quick start::
 
     import ibframe
     scene = ibframe.load_scene("examples/poiseuille.toml")
-    sim = ibframe.build(scene)
+    sim = ibframe.build(scene)          # a Simulation running a Model
     result = sim.run()
 
 The method follows Crowl & Fogelson 2010, "Computational model of whole blood exhibiting lateral
@@ -12,9 +12,11 @@ platelet motion induced by red blood cells" (Int. J. Numer. Meth. Biomed. Engng.
 """
 from .errors import IbframeError, SceneError, SimulationError
 from .scene import Scene, load_scene
-from .simulation import Simulation, build
+from .model import Model
+from .simulation import (IterationInterval, Simulation, TimeInterval, WallTimeInterval, build)
 
 __version__ = "0.1.0"
 
-__all__ = ["IbframeError", "SceneError", "SimulationError", "Scene", "load_scene", "Simulation",
-           "build", "__version__"]
+__all__ = ["IbframeError", "SceneError", "SimulationError", "Scene", "load_scene", "Model",
+           "Simulation", "IterationInterval", "TimeInterval", "WallTimeInterval", "build",
+           "__version__"]

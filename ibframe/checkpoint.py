@@ -19,28 +19,31 @@ import numpy as np
 from .errors import SceneError, SimulationError
 
 
-def save_checkpoint(path, scene_json: str, solver, structures, frames: int, rng=None) -> Path:
+def save_checkpoint(path, scene_json: str, model, frames: int) -> Path:
+    """Write ``model.state()`` (:class:`ibframe.model.Model`) and the scene to ``path``
+    atomically; ``frames`` : output frames written so far."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    state = model.state()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with h5py.File(tmp, "w") as f:
             from .io import git_revision, package_version
-            f.attrs.update({"scene": scene_json, "step": solver.step_count, "t": solver.t,
-                            "frames": frames, "solver": solver.name,
+            f.attrs.update({"scene": scene_json, "step": model.step_count, "t": model.t,
+                            "frames": frames, "solver": model.solver.name,
                             "ibframe_version": package_version(), "git_revision": git_revision()})
-            if rng is not None:
-                f.attrs["rng_state"] = json.dumps(rng.bit_generator.state)
+            if state["rng_state"] is not None:
+                f.attrs["rng_state"] = json.dumps(state["rng_state"])
             g = f.create_group("solver")
-            for k, v in solver.state().items():
+            for k, v in state["solver"].items():
                 if isinstance(v, np.ndarray):
                     g.create_dataset(k, data=v)
                 else:
                     g.attrs[k] = v
             s = f.create_group("structures")
-            s.create_dataset("X", data=structures.X)
-            if structures.U is not None:
-                s.create_dataset("U", data=structures.U)
+            s.create_dataset("X", data=state["X"])
+            if state["U"] is not None:
+                s.create_dataset("U", data=state["U"])
             f.flush()
             os.fsync(f.id.get_vfd_handle())
         os.replace(tmp, path)
@@ -55,8 +58,9 @@ def save_checkpoint(path, scene_json: str, solver, structures, frames: int, rng=
 
 
 def load_checkpoint(path) -> dict:
-    """Read a checkpoint into {'scene', 'step', 't', 'frames', 'solver': {...}, 'X', 'U',
-    'rng_state'}."""
+    """Read a checkpoint into {'scene', 'step', 't', 'frames', 'solver' (its name),
+    'solver_state', 'X', 'U', 'rng_state'} (the last four: what :meth:`Model.load_state` takes,
+    with 'solver_state' as its 'solver')."""
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:

@@ -44,9 +44,23 @@ class FluidSolver(abc.ABC):
     """
 
     name: str = "abstract"
+    #: the dataclass of the solver's scene table ``[name]`` (made with
+    #: :func:`ibframe.scene.scene_dataclass`, a docstring and unit under each field), or None;
+    #: the scene loader validates the table with it and :meth:`from_scene` reads it as
+    #: ``scene.solver_options``
+    options: "type | None" = None
+    #: the dataclass of the solver's own keys of the ``[machine]`` table, or None
+    #: (``scene.machine_options``)
+    machine_options: "type | None" = None
+    #: how an error names one of this solver's options when it is given in another solver's
+    #: table ("lbm.tether_stiffness: an FFT-solver option, not a key of [lbm] ...")
+    option_noun: str = "an option of another solver"
     #: threads the solver wants numba's pool to use (None: the scene's machine.threads); a solver
     #: whose own library runs a thread pool (FFTW) asks for 1 so the two pools do not fight
     numba_threads: "int | None" = None
+    #: precision of the arrays on :attr:`ib_grid` (the force it takes, the velocity it gives):
+    #: the coupling allocates its force buffer in it
+    dtype: np.dtype = np.dtype(np.float64)
     ib_grid: IBGrid
     dt: float
     t: float = 0.0
@@ -130,8 +144,30 @@ class FluidSolver(abc.ABC):
         return []
 
     def report(self) -> dict:
-        """Solver parameters and derived numbers worth printing and storing (e.g. tau, Mach)."""
+        """Solver parameters and derived numbers worth storing (e.g. tau, Mach), JSON-ready."""
         return {"solver": self.name, "dt": self.dt}
+
+    def headline(self) -> dict:
+        """The few entries of :meth:`report` printed when a run starts (name -> value)."""
+        return {"solver": self.name}
+
+    def diagnostics(self) -> dict:
+        """Numbers worth printing at the end of a run: one-line description -> value (e.g. the
+        LBM's largest density variation). Default: none."""
+        return {}
+
+    def membrane_dt_coefficient(self, scheme: str) -> "float | None":
+        """c in the largest stable dt = c mu h / E of an explicit IB step with elastic membranes
+        of linearised stiffness E (measured per solver and IB ``scheme``; None if unknown). The
+        structures turn it into a dt (:meth:`ibframe.structure.Structure.stable_dt`)."""
+        return None
+
+    @property
+    def node_count(self) -> int:
+        """Grid nodes the solver updates per step (for MLUPS): by default the physical rows of
+        :attr:`ib_grid`."""
+        g = self.ib_grid
+        return g.nx * (g.interior.stop - g.interior.start)
 
     # -- diagnostics with defaults ---------------------------------------------------------
     def kinetic_energy(self) -> float:

@@ -11,6 +11,7 @@ Example
 >>> scene.fluid.viscosity                                      # Pa s  # doctest: +SKIP
 0.0012
 """
+import contextvars
 import dataclasses
 import json
 import math
@@ -28,9 +29,20 @@ from .units import DIMENSIONS, UnitError, parse_quantity
 
 _CONFIG = ConfigDict(extra="forbid", use_attribute_docstrings=True, strict=False)
 
+#: True while the loader validates a scene read from a file or a dict: dimensional values must
+#: carry their unit there (bare numbers are SI only for Python callers, see :func:`Quantity`)
+_SCHEME_ALIASES = {"seed": "explicit"}  # former scheme names still read from old scene files
 
-def _scene_dataclass(cls):
+_UNITS_REQUIRED = contextvars.ContextVar("ibframe_units_required", default=False)
+
+
+def scene_dataclass(cls):
+    """Decorator of a scene table: a frozen dataclass validated by pydantic (unknown keys
+    rejected, a docstring under each field). Solvers declare their options with it."""
     return _pyd_dataclass(frozen=True, config=_CONFIG)(cls)
+
+
+_scene_dataclass = scene_dataclass
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,12 +77,16 @@ def _check_range(x: float, dim: str, gt, ge, lt, le) -> None:
 def Quantity(dim: str, *, gt=None, ge=None, lt=None, le=None):
     """Type of a scene field holding a physical quantity, stored as an SI float.
 
-    The value must be a string with a unit of dimension ``dim``; bounds are in SI units.
+    In a scene file (and a dict given to :func:`load_scene`) the value must be a string with a
+    unit of dimension ``dim``, so that a number typed from a paper cannot be misread. Python
+    callers may also pass a pint quantity, and, when they build the dataclasses themselves
+    (``Domain(length=100e-6, ...)``) or call ``load_scene(d, numbers_in_si=True)``, a plain
+    number taken in SI units. Bounds are in SI units.
     """
 
     def _validate(v):
         try:
-            x = parse_quantity(v, dim)
+            x = parse_quantity(v, dim, bare_si=not _UNITS_REQUIRED.get())
         except UnitError as exc:
             raise PydanticCustomError("scene_unit", str(exc)) from None
         _check_range(x, dim, gt, ge, lt, le)
@@ -154,51 +170,15 @@ class Time:
 
 
 @_scene_dataclass
-class LBMOptions:
-    """Lattice Boltzmann solver options (used only when solver = 'lbm')."""
-
-    collision: Literal["bgk", "trt"] = "bgk"
-    """'bgk' (the seed, eq. 1) or 'trt' (two relaxation times)."""
-    trt_magic: Number(gt=0) = 3.0 / 16.0
-    """TRT magic parameter Lambda = (tau+ - 1/2)(tau- - 1/2); 3/16 makes halfway bounce-back exact
-    for Poiseuille flow."""
-    precision: Literal["float64", "float32"] = "float64"
-    """Storage precision of the populations."""
-    max_mach: Number(gt=0, le=0.3) = 0.1
-    """Largest lattice Mach number u_max / c_s accepted before a run (compressibility error grows
-    as Ma^2); during a run, a Mach number above 2 x max_mach (or 0.5) stops it."""
-    max_density_deviation: Number(gt=0) = 0.05
-    """Blow-up guard: stop when max |rho - rho0| / rho0 exceeds this."""
-
-
-@_scene_dataclass
-class FFTNSOptions:
-    """FFT Navier-Stokes solver options (used only when solver = 'fftns')."""
-
-    advection: bool = True
-    """Keep the advection term (Navier-Stokes); false drops it (Stokes flow, for Re << 1)."""
-    tether_stiffness: Quantity("force_density", gt=0) = 1.0e10
-    """Stiffness kappa of the springs tying wall markers to their targets, per unit wall length
-    (traction per unit displacement), e.g. '1e10 N/m^3'; a marker's spring constant is kappa
-    times the marker spacing, so the wall's slip does not change with the grid."""
-    wall_gap: Optional[Quantity("length", gt=0)] = None
-    """Fluid layer beyond each wall that closes the periodic box; must be >= half the delta
-    support. Default: the full support (4 h for cosine4), or width/2 when the walls move relative
-    to each other (so the fluid beyond them is not sheared at a rate ~ 1/h); then rounded up to
-    an FFT-friendly box size."""
-    marker_spacing: Number(gt=0, le=0.5) = 0.5
-    """Wall marker spacing in units of h (<= 1/2: the seed's no-leak spacing)."""
-
-
-@_scene_dataclass
 class IBOptions:
     """Immersed-boundary coupling options."""
 
     delta: str = "cosine4"
     """Regularised delta kernel: 'cosine4' (seed eq. 10), 'peskin4', 'roma3'."""
-    scheme: Literal["seed", "midpoint"] = "seed"
-    """IB time scheme: 'seed' (forces at X^n, spread, fluid step, interpolate, move) or
-    'midpoint' (second order: forces at the half-step position, midpoint velocity)."""
+    scheme: Annotated[str, BeforeValidator(lambda v: _SCHEME_ALIASES.get(v, v))] = "explicit"
+    """IB time scheme, by registry name: 'explicit' (Crowl & Fogelson 2010, section 2.3: forces
+    at X^n, spread, fluid step, interpolate, move) or 'midpoint' (second order: forces at the
+    half-step position, midpoint velocity). 'seed', its former name, is read as 'explicit'."""
     max_stretch: Number(gt=1) = 3.0
     """Blow-up guard: stop when a membrane edge is stretched past this ratio."""
     guard_interval: Number(ge=1, integer=True) = 50
@@ -295,14 +275,11 @@ class Packing:
 
 @_scene_dataclass
 class Machine:
-    """Machine settings, kept apart from the physics."""
+    """Machine settings, kept apart from the physics. A solver may add keys of its own to this
+    table (its ``machine_options`` dataclass, e.g. the FFT solver's ``fft_backend``)."""
 
     threads: Number(ge=0, integer=True) = 0
-    """Numba and FFTW threads (0: all cores)."""
-    fft_backend: Literal["auto", "pyfftw", "numpy"] = "auto"
-    """FFT library of the FFT solver ('auto': pyFFTW when importable, else numpy.fft)."""
-    fft_planning: Literal["estimate", "measure", "patient"] = "measure"
-    """FFTW planning effort."""
+    """Threads of the compiled kernels and of the solvers' own libraries (0: all cores)."""
 
 
 @_scene_dataclass
@@ -315,10 +292,8 @@ class Scene:
     name: str = "scene"
     """A short name; the default file stem of the outputs."""
     solver: str = "lbm"
-    """Fluid solver, by registry name ('lbm')."""
+    """Fluid solver, by registry name ('lbm', 'fftns', or any registered solver)."""
     flow: Flow = dataclasses.field(default_factory=Flow)
-    lbm: LBMOptions = dataclasses.field(default_factory=LBMOptions)
-    fftns: FFTNSOptions = dataclasses.field(default_factory=FFTNSOptions)
     ib: IBOptions = dataclasses.field(default_factory=IBOptions)
     output: Output = dataclasses.field(default_factory=Output)
     machine: Machine = dataclasses.field(default_factory=Machine)
@@ -329,6 +304,45 @@ class Scene:
     """Seed of the run's random-number generator (numpy PCG64): the cell packing and any
     stochastic model draw from it; its state is saved in checkpoints."""
     checkpoint: Checkpoint = dataclasses.field(default_factory=Checkpoint)
+    solver_sections: tuple[tuple[str, Any], ...] = ()
+    """Options of the fluid solvers, ``(solver name, options)`` pairs: the table named after a
+    solver (``[lbm]``, ``[fftns]``), validated by the dataclass that solver registers as its
+    ``options``. Filled by the loader (the chosen solver's always, others' when given)."""
+    machine_sections: tuple[tuple[str, Any], ...] = ()
+    """Solver-specific ``[machine]`` keys, ``(solver name, machine options)`` pairs (the
+    dataclass a solver registers as its ``machine_options``). Filled by the loader."""
+
+    def options_for(self, solver: str):
+        """The options of ``solver`` (its ``[name]`` table; defaults when not given), or None
+        for a solver that declares none."""
+        for name, opts in self.solver_sections:
+            if name == solver:
+                return opts
+        return _default_section(solver, "options")
+
+    @property
+    def solver_options(self):
+        """The options of the chosen solver (``scene.options_for(scene.solver)``)."""
+        return self.options_for(self.solver)
+
+    def machine_options_for(self, solver: str):
+        """The ``[machine]`` keys of ``solver`` (defaults when not given), or None."""
+        for name, opts in self.machine_sections:
+            if name == solver:
+                return opts
+        return _default_section(solver, "machine_options")
+
+    @property
+    def machine_options(self):
+        """The chosen solver's ``[machine]`` keys."""
+        return self.machine_options_for(self.solver)
+
+
+def _default_section(solver: str, which: str):
+    from .registry import get_solver
+    cls = get_solver(solver)
+    cls = cls.options if which == "options" else cls.machine_options
+    return None if cls is None else cls()
 
 
 _FLOW_KEYS = {
@@ -383,24 +397,21 @@ def grid_shape(domain: Domain) -> tuple[int, int]:
 # Loading, overriding, serialising
 # ---------------------------------------------------------------------------------------------
 
-def _format_validation_error(exc: ValidationError) -> str:
+def _format_validation_error(exc: ValidationError, prefix: tuple = ()) -> str:
     errs = exc.errors(include_url=False)
     # an unknown key explains a missing one (a misspelling): report it first
     errs.sort(key=lambda e: e["type"] != "unexpected_keyword_argument")
     err = errs[0]
-    loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err["loc"]).lstrip(".")
+    parts = tuple(prefix) + tuple(err["loc"])
+    loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in parts).lstrip(".")
     loc = loc or "scene"
     inp = err.get("input")
     typ = err["type"]
     if typ == "unexpected_keyword_argument":
-        parts = err["loc"]
-        other = {"lbm": ("fftns", FFTNSOptions, "an FFT-solver option"),
-                 "fftns": ("lbm", LBMOptions, "an LBM option")}
-        if len(parts) == 2 and parts[0] in other:
-            sec, cls, what = other[parts[0]]
-            if parts[1] in {f.name for f in dataclasses.fields(cls)}:
-                return (f"{loc}: {what}, not a key of [{parts[0]}] (it belongs in [{sec}] "
-                        f"and is used only when solver = '{sec}')")
+        if len(parts) == 2:
+            hint = _other_solver_hint(parts[0], parts[1])
+            if hint:
+                return f"{loc}: {hint}"
         return f"{loc}: unknown key (check the spelling; see the Scene dataclasses in ibframe.scene)"
     if typ == "missing_argument" or typ == "missing":
         return f"{loc}: required key is missing"
@@ -408,6 +419,23 @@ def _format_validation_error(exc: ValidationError) -> str:
     if isinstance(inp, dict):
         shown = "{...}"
     return f"{loc} = {shown}: {err['msg']}"
+
+
+def _other_solver_hint(section: str, key: str) -> "str | None":
+    """'an FFT-solver option, not a key of [lbm] (...)' when ``key``, unknown in ``section`` (a
+    solver's table), is an option of another registered solver."""
+    from .registry import available_solvers, get_solver
+    names = available_solvers()
+    if section not in names:
+        return None
+    for other in names:
+        if other == section:
+            continue
+        cls = get_solver(other)
+        if cls.options is not None and key in {f.name for f in dataclasses.fields(cls.options)}:
+            return (f"{cls.option_noun}, not a key of [{section}] (it belongs in [{other}] "
+                    f"and is used only when solver = '{other}')")
+    return None
 
 
 def _set_override(raw: dict, assignment: str) -> None:
@@ -450,7 +478,7 @@ def read_scene_dict(path: "str | Path") -> dict:
 
 
 def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, ...]" = (),
-               solver: "str | None" = None) -> Scene:
+               solver: "str | None" = None, numbers_in_si: bool = False) -> Scene:
     """Load and validate a scene.
 
     Parameters
@@ -459,6 +487,8 @@ def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, .
     overrides : ``"section.key=value"`` strings applied after reading (the CLI's ``--set``);
         the value is read as TOML when it parses (``2``, ``"1 um"``, ``true``), else as a string.
     solver : if given, replaces the scene's ``solver`` (the CLI's ``--solver``).
+    numbers_in_si : with a dict source, accept bare numbers for dimensional values as SI
+        (pint quantities are always accepted from Python; a file must write every unit).
 
     Raises
     ------
@@ -466,43 +496,124 @@ def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, .
         One line naming the key, the value and what is allowed.
     """
     if isinstance(source, dict):
-        raw = json.loads(json.dumps(source))  # deep copy, plain types only
+        raw = _deep_copy(source)
     else:
         raw = read_scene_dict(source)
     for assignment in overrides:
         _set_override(raw, assignment)
     if solver is not None:
         raw["solver"] = solver
-    return scene_from_dict(raw)
+    return scene_from_dict(raw, numbers_in_si=numbers_in_si)
 
 
-def scene_from_dict(raw: dict) -> Scene:
-    """Validate a plain dict (as read from TOML) into a :class:`Scene`. Raises SceneError."""
+def _deep_copy(obj):
+    """A copy of nested dicts and lists (pint quantities and other leaves are kept as they are)."""
+    if isinstance(obj, dict):
+        return {k: _deep_copy(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_deep_copy(v) for v in obj]
+    return obj
+
+
+def scene_from_dict(raw: dict, numbers_in_si: bool = False) -> Scene:
+    """Validate a plain dict (as read from TOML) into a :class:`Scene`. Raises SceneError.
+
+    The tables named after a registered solver (``[lbm]``, ``[fftns]``) are validated by that
+    solver's ``options`` dataclass, and keys of ``[machine]`` beyond the core's by the solvers'
+    ``machine_options``. ``numbers_in_si`` : accept bare numbers for dimensional values, in SI
+    units (for Python callers; a scene file must write every unit).
+    """
     if not isinstance(raw, dict):
         raise SceneError("scene: expected a table of sections")
+    token = _UNITS_REQUIRED.set(not numbers_in_si)
     try:
-        scene = Scene(**raw)
-    except ValidationError as exc:
-        raise SceneError(_format_validation_error(exc)) from None
-    except TypeError as exc:  # e.g. a section given as a plain value
-        raise SceneError(f"scene: {exc}") from None
+        raw = dict(raw)
+        for key in ("solver_sections", "machine_sections"):
+            if key in raw:
+                raise SceneError(f"{key}: unknown key (check the spelling; see the Scene "
+                                 "dataclasses in ibframe.scene)")
+        solver = raw.get("solver", "lbm")
+        _check_solver(solver)
+        raw["solver_sections"], raw["machine_sections"] = _solver_sections(raw, solver)
+        try:
+            scene = Scene(**raw)
+        except ValidationError as exc:
+            raise SceneError(_format_validation_error(exc)) from None
+        except TypeError as exc:  # e.g. a section given as a plain value
+            raise SceneError(f"scene: {exc}") from None
+    finally:
+        _UNITS_REQUIRED.reset(token)
     _check_flow(scene)
     _grid_counts(scene.domain)  # SceneError unless length and width are whole multiples of h
     _check_registries(scene)
     return scene
 
 
-def _check_registries(scene: Scene) -> None:
+def _check_solver(solver) -> None:
     from .registry import available_solvers
-    from .delta import DELTA_KERNELS
-
     solvers = available_solvers()
-    if scene.solver not in solvers:
-        raise SceneError(f"solver = {scene.solver!r}: unknown solver (available: "
+    if not isinstance(solver, str) or solver not in solvers:
+        raise SceneError(f"solver = {solver!r}: unknown solver (available: "
                          f"{', '.join(sorted(solvers))})")
+
+
+def _validate_section(cls, table, prefix: tuple):
+    if not isinstance(table, dict):
+        raise SceneError(f"{'.'.join(prefix)}: expected a table of keys, got {table!r}")
+    try:
+        return cls(**table)
+    except ValidationError as exc:
+        raise SceneError(_format_validation_error(exc, prefix)) from None
+
+
+def _solver_sections(raw: dict, solver: str):
+    """Pop the solvers' tables (and their keys of [machine]) from ``raw`` and validate them:
+    ((name, options), ...), ((name, machine options), ...); the chosen solver's always."""
+    from .registry import available_solvers, get_solver
+    names = available_solvers()
+    sections = {}
+    for name in names:
+        if name in raw:
+            cls = get_solver(name).options
+            if cls is None:
+                raise SceneError(f"{name}: the solver '{name}' takes no options table")
+            sections[name] = _validate_section(cls, raw.pop(name), (name,))
+    if solver not in sections and get_solver(solver).options is not None:
+        sections[solver] = get_solver(solver).options()
+    machine = {}
+    table = raw.get("machine")
+    if isinstance(table, dict):
+        core = {f.name for f in dataclasses.fields(Machine)}
+        extra = {k: v for k, v in table.items() if k not in core}
+        raw["machine"] = {k: v for k, v in table.items() if k in core}
+        owners = {}
+        for name in names if extra else ():
+            cls = get_solver(name).machine_options
+            for f in dataclasses.fields(cls) if cls is not None else ():
+                owners.setdefault(f.name, name)
+        per = {}
+        for k, v in extra.items():
+            if k not in owners:
+                raise SceneError(f"machine.{k}: unknown key (check the spelling; see the Scene "
+                                 "dataclasses in ibframe.scene and the solvers' machine_options)")
+            per.setdefault(owners[k], {})[k] = v
+        for name, t in per.items():
+            machine[name] = _validate_section(get_solver(name).machine_options, t, ("machine",))
+    if solver not in machine and get_solver(solver).machine_options is not None:
+        machine[solver] = get_solver(solver).machine_options()
+    return tuple(sections.items()), tuple(machine.items())
+
+
+def _check_registries(scene: Scene) -> None:
+    from .delta import DELTA_KERNELS
+    from .stepping import available_schemes
+
     if scene.ib.delta not in DELTA_KERNELS:
         raise SceneError(f"ib.delta = {scene.ib.delta!r}: unknown delta kernel (available: "
                          f"{', '.join(sorted(DELTA_KERNELS))})")
+    if scene.ib.scheme not in available_schemes():
+        raise SceneError(f"ib.scheme = {scene.ib.scheme!r}: unknown IB time scheme (available: "
+                         f"{', '.join(available_schemes())})")
 
 
 def _to_plain(obj, hint=None):
@@ -512,9 +623,14 @@ def _to_plain(obj, hint=None):
         out = {}
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
-            if v is None:
+            if v is None or f.name in ("solver_sections", "machine_sections"):
                 continue
             out[f.name] = _to_plain(v, hints[f.name])
+        if isinstance(obj, Scene):
+            for name, opts in obj.solver_sections:
+                out[name] = _to_plain(opts)
+            for _, opts in obj.machine_sections:
+                out.setdefault("machine", {}).update(_to_plain(opts))
         return out
     dim = _find_dim(hint)
     if isinstance(obj, tuple):

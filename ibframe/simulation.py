@@ -1,26 +1,96 @@
-"""The Simulation owns the loop: time stepping, output schedule, progress bar, final report.
+"""The Simulation runs a model: the loop, with callbacks on schedules.
 
-The model (solver + coupling + structures) is kept apart from the loop, so a new solver or
-structure changes nothing here.
+A :class:`Simulation` advances a :class:`ibframe.model.Model` and calls callbacks on three kinds
+of schedule (the idea of Oceananigans.jl's simulations): every n steps
+(:class:`IterationInterval`), every interval of simulated time (:class:`TimeInterval`, at the
+step nearest each multiple), and every interval of wall-clock time (:class:`WallTimeInterval`,
+checked between chunks of steps). A run's own work is made of the same callbacks, added for the
+run from the scene: the blow-up guard (``ib.guard_interval``), output frames
+(``output.interval``), checkpoints (``checkpoint.interval`` / ``wall_interval``), the progress
+bar, and the profile figure at the end. User callbacks (``add_callback``) run after them, and may
+end the run early with :meth:`Simulation.stop`.
+
+    sim = ibframe.build(scene)
+    angles = []
+    sim.add_callback(lambda s: angles.append(s.cells.diagnostics(s.structures.X)["inclination"]),
+                     TimeInterval(1e-5))
+    sim.run()
 """
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
-import warnings as _warnings
 import time as _time
 from pathlib import Path
 
 import numpy as np
 
-from .coupling import IBCoupling
-from .errors import IbframeWarning, SceneError, SimulationError
-from .flow import analytic_ux
-from .registry import get_solver, get_structure
-from .scene import Scene, grid_shape as scene_grid_shape, scene_from_dict, scene_to_json
-from .stepping import get_scheme
+from .errors import SceneError, SimulationError
+from .model import Model
+from .scene import Scene, scene_from_dict, scene_to_json
 from .structure import StructureSet
+
+
+# ---------------------------------------------------------------------------------------------
+# schedules and callbacks
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class IterationInterval:
+    """Every ``steps`` steps (when the step count is a multiple of it)."""
+
+    steps: int
+
+    def __post_init__(self):
+        if not (isinstance(self.steps, (int, np.integer)) and self.steps >= 1):
+            raise ValueError(f"IterationInterval: steps must be a whole number >= 1, got "
+                             f"{self.steps!r}")
+
+    def period(self, dt: float) -> int:
+        return int(self.steps)
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeInterval:
+    """Every ``seconds`` of simulated time: at the steps that are multiples of
+    max(1, round(seconds / dt))."""
+
+    seconds: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.seconds) and self.seconds > 0):
+            raise ValueError(f"TimeInterval: seconds must be > 0, got {self.seconds!r}")
+
+    def period(self, dt: float) -> int:
+        return max(1, int(round(self.seconds / dt)))
+
+
+@dataclasses.dataclass(frozen=True)
+class WallTimeInterval:
+    """Every ``seconds`` of wall-clock time (checked between chunks of steps, so it fires at the
+    first chunk end at least ``seconds`` after the last call)."""
+
+    seconds: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.seconds) and self.seconds > 0):
+            raise ValueError(f"WallTimeInterval: seconds must be > 0, got {self.seconds!r}")
+
+
+@dataclasses.dataclass
+class Callback:
+    """``func(simulation)`` on ``schedule``; ``name`` for :meth:`Simulation.remove_callback`."""
+
+    func: object
+    schedule: "IterationInterval | TimeInterval | WallTimeInterval"
+    name: str = ""
+    _last_wall: float = dataclasses.field(default=0.0, repr=False)
+
+    def due(self, step: int, dt: float, now: float) -> bool:
+        if isinstance(self.schedule, WallTimeInterval):
+            return now - self._last_wall >= self.schedule.seconds
+        return step % self.schedule.period(dt) == 0
 
 
 @dataclasses.dataclass
@@ -28,9 +98,11 @@ class RunResult:
     """What a run produced.
 
     h5_path / profile_png : output files (None if not written). steps : steps taken.
-    t : final simulated time [s]. wall_seconds : elapsed wall time. mlups : lattice/grid node
-    updates per second (millions). report : solver report. profile_error : relative L2 error of
-    the x-averaged velocity profile against the analytic one (None if no analytic solution).
+    t : final simulated time [s]. wall_seconds : elapsed wall time. mlups : grid node updates
+    per second (millions). report : solver report. profile_error : relative L2 error of the
+    x-averaged velocity profile against the analytic one (None if no analytic solution).
+    structures : end-of-run reports of the structures. stopped : the reason a callback gave to
+    :meth:`Simulation.stop`, or None when the run reached its end time.
     """
 
     h5_path: "Path | None"
@@ -42,201 +114,112 @@ class RunResult:
     report: dict
     profile_error: "float | None" = None
     structures: "dict | None" = None
+    stopped: "str | None" = None
 
 
-def _set_threads(n: int) -> int:
-    import numba
-    n = int(n) if n else numba.config.NUMBA_NUM_THREADS
-    n = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
-    numba.set_num_threads(n)
-    return n
+class Interrupted(SimulationError):
+    """The run was stopped by SIGINT/SIGTERM after writing a checkpoint (``checkpoint``)."""
 
+    def __init__(self, message: str, checkpoint=None):
+        super().__init__(message)
+        self.checkpoint = checkpoint
+
+
+# ---------------------------------------------------------------------------------------------
+# the simulation
+# ---------------------------------------------------------------------------------------------
 
 class Simulation:
-    """A scene made runnable: ``Simulation(scene).run()``.
+    """Runs a :class:`~ibframe.model.Model`: ``Simulation(scene).run()``.
+
+    Parameters
+    ----------
+    model : a Model, or a Scene (a Model is built from it, with ``structures`` added first).
 
     Attributes
     ----------
-    scene : the frozen Scene. solver : its FluidSolver. coupling : the IBCoupling on the solver's
-    grid. structures : the StructureSet (empty without cells). scheme : the IB time scheme.
+    model : the model. callbacks : name -> :class:`Callback` (user callbacks; a run adds its own
+    for the guard, frames, checkpoints and progress). The model's parts are reachable directly:
+    scene, solver, coupling, structures, cells, scheme, rng, warnings, threads.
     """
 
-    def __init__(self, scene: Scene, structures: "StructureSet | None" = None):
-        self.scene = scene
-        self.threads = _set_threads(scene.machine.threads)
-        solver_cls = get_solver(scene.solver)
-        self.solver = solver_cls.from_scene(scene)
-        self.warnings = list(self.solver.warnings())
-        if self.solver.numba_threads is not None:
-            _set_threads(self.solver.numba_threads)
-        self.coupling = IBCoupling(self.solver.ib_grid, scene.ib.delta,
-                                   dtype=getattr(self.solver, "dtype", np.float64))
-        self.structures = structures if structures is not None else StructureSet()
-        #: the run's random-number generator (Scene.seed); saved in and restored from checkpoints
-        self.rng = np.random.default_rng(scene.seed)
-        g = self.solver.ib_grid
-        nx_, ny_ = scene_grid_shape(scene.domain)
-        if scene.packing.hematocrit > 0 or scene.packing.platelets > 0:
-            packed = get_structure("cell_packing")(scene, g.h, nx_ * g.h,
-                                                   scene.domain.y_boundary == "walls", ny_ * g.h,
-                                                   self.rng)
-            # the packed cells join [[cells]] and the [packing] table is emptied, so the scene
-            # saved in outputs and checkpoints reruns the same cells without packing again
-            scene = self.scene = dataclasses.replace(scene, cells=scene.cells + tuple(packed),
-                                                     packing=type(scene.packing)())
-        self.cells = None
-        if scene.cells:
-            self.cells = get_structure("cells")(scene, g.h, nx_ * g.h,
-                                                scene.domain.y_boundary == "walls", ny_ * g.h)
-            self.structures.add([self.cells])
-            self._cell_rows = self.structures.slice(len(self.structures) - 1)  # cells' markers
-            self._area0 = self.cells.areas(self.cells.initial_positions())
-            self.warnings += self._membrane_dt_warnings()
-            coarse = [i for i, c in enumerate(scene.cells) if c.marker_spacing > 0.5]
-            if coarse:
-                self.warnings.append(f"cells{coarse}: marker_spacing above h/2: cells may leak "
-                                     "or interpenetrate (Crowl & Fogelson 2010, section 2.2)")
-        # solvers on a periodic box ask for walls made of tethered IB points (built here, through
-        # the registry, so the core never imports the structures package)
-        wall_specs = self.solver.wall_markers()
-        if wall_specs:
-            wall_cls = get_structure("tethered_wall")
-            self.structures.add([wall_cls.from_spec(**spec) for spec in wall_specs])
-        self.scheme = get_scheme(scene.ib.scheme)
-        for w in self.warnings:
-            _warnings.warn(w, IbframeWarning, stacklevel=3)
-        f0 = None
-        if self.structures.n_markers:
-            X = self.structures.X
-            st = self.coupling.stencil(X)      # checked: names a marker outside the channel
-            f0 = self.coupling.spread(X, self.structures.forces(X, 0.0), stencil=st).copy()
-        self.solver.initialize(force=f0)
+    def __init__(self, model: "Model | Scene", structures: "StructureSet | None" = None):
+        self.model = model if isinstance(model, Model) else Model(model, structures)
+        self.callbacks: dict[str, Callback] = {}
+        self._stop_reason = None
 
-    # -- output helpers --------------------------------------------------------------------
-    def _output_paths(self, directory=None):
-        out = self.scene.output
-        d = Path(directory if directory is not None else out.directory)
-        stem = out.name or self.scene.name
-        return d / f"{stem}.h5", d / f"{stem}_profile.png"
-
-    def _frame_steps(self, n_steps: int) -> int:
-        out = self.scene.output
-        interval = out.interval if out.interval is not None else self.scene.time.duration / 10
-        k = max(1, int(round(interval / self.solver.dt)))
-        return k
+    # -- the model's parts -----------------------------------------------------------------
+    scene = property(lambda self: self.model.scene)
+    solver = property(lambda self: self.model.solver)
+    coupling = property(lambda self: self.model.coupling)
+    structures = property(lambda self: self.model.structures)
+    cells = property(lambda self: self.model.cells)
+    scheme = property(lambda self: self.model.scheme)
+    rng = property(lambda self: self.model.rng)
+    warnings = property(lambda self: self.model.warnings)
+    threads = property(lambda self: self.model.threads)
 
     def profile(self):
         """(y [m], x-averaged u_x [m/s], analytic u_x or None) at the current time."""
-        fld = self.solver.fields()
-        g = self.solver.ib_grid
-        y = g.y[g.interior]
-        ux = fld["velocity"][0].mean(axis=1)
-        exact = analytic_ux(self.scene, y, self.solver.t)
-        return y, ux, exact
+        return self.model.profile()
 
     def profile_error(self) -> "float | None":
         """Relative L2 error of the x-averaged velocity profile against the analytic one."""
-        y, ux, exact = self.profile()
-        if exact is None:
-            return None
-        norm = np.linalg.norm(exact)
-        if norm == 0:
-            return float(np.linalg.norm(ux - exact))
-        return float(np.linalg.norm(ux - exact) / norm)
+        return self.model.profile_error()
 
-    def membrane_dt_limit(self) -> "tuple[float, int] | None":
-        """(estimated largest stable dt [s], cell index) of the explicit IB step for the stiffest
-        cell: dt_max = c mu h / E with E the linearised stretching stiffness (Skalak 2 (G + 2K),
-        Hooke 2 S) and c measured per solver and scheme (``ibframe validate stiff-membrane``)."""
-        coeff = getattr(self.solver, "membrane_dt_coefficient", {}).get(self.scene.ib.scheme)
-        if coeff is None or self.cells is None or not len(self.cells.cells):
-            return None
-        E = [2 * (c.shear_modulus + 2 * c.area_modulus) if c.tension_law == "skalak"
-             else 2 * c.stiffness for c in self.cells.cells]
-        i = int(np.argmax(E))
-        return coeff * self.scene.fluid.viscosity * self.solver.ib_grid.h / E[i], i
+    def membrane_dt_limit(self):
+        """See :meth:`ibframe.model.Model.membrane_dt_limit`."""
+        return self.model.membrane_dt_limit()
 
-    def _membrane_dt_warnings(self) -> list[str]:
-        lim = self.membrane_dt_limit()
-        if lim is None or self.solver.dt <= lim[0]:
-            return []
-        dt_max, i = lim
-        c = self.scene.cells[i]
-        return [f"time.dt = {self.solver.dt:.3g} s exceeds the estimated explicit-IB limit of "
-                f"cells[{i}] ({c.kind}), {dt_max:.3g} s, by {self.solver.dt / dt_max:.2g}x: expect "
-                "the run to blow up; reduce time.dt (or the membrane moduli)"]
+    # -- callbacks -------------------------------------------------------------------------
+    def add_callback(self, func, schedule, name: "str | None" = None) -> str:
+        """Call ``func(self)`` on ``schedule`` (an IterationInterval, TimeInterval or
+        WallTimeInterval) during every later :meth:`run`, after the run's own work at that step
+        (guard, frame, checkpoint). Returns its name (default: func's name, made unique)."""
+        if not isinstance(schedule, (IterationInterval, TimeInterval, WallTimeInterval)):
+            raise TypeError("schedule must be an IterationInterval, TimeInterval or "
+                            f"WallTimeInterval, got {schedule!r}")
+        base = name or getattr(func, "__name__", "callback")
+        name, k = base, 1
+        while name in self.callbacks:
+            k += 1
+            name = f"{base}_{k}"
+        self.callbacks[name] = Callback(func, schedule, name)
+        return name
 
-    def _hint(self) -> str:
-        """The first set-up warning (e.g. the explicit-IB dt limit), as a hint for an error."""
-        return f" ({self.warnings[0]})" if self.warnings else ""
+    def remove_callback(self, name: str) -> None:
+        del self.callbacks[name]
 
-    def _guard(self) -> None:
-        """Cheap blow-up checks: the solver's own (density, Mach, finite), finite markers,
-        membrane stretch below ib.max_stretch, cell areas within ib.max_area_change."""
-        head = f"step {self.solver.step_count}, t = {self.solver.t:.6g} s"
-        hint = self._hint()
-        self._guard_structures(head, hint)  # first: naming the cell says most
-        msg = self.solver.guard()
-        if msg is not None:
-            raise SimulationError(f"{head}: {self.solver.name}: {msg}{hint}")
+    def stop(self, reason: str = "stopped by a callback") -> None:
+        """End the running :meth:`run` after the current step's callbacks (the last frame is
+        written; :attr:`RunResult.stopped` gives the reason)."""
+        self._stop_reason = reason
 
-    def _guard_structures(self, head: str, hint: str) -> None:
-        if self.structures.n_markers == 0:
-            return
-        X = self.structures.X
-        bad = ~np.all(np.isfinite(X), axis=1)
-        if np.any(bad):
-            k = int(np.flatnonzero(bad)[0])
-            name = self._owner(k)
-            raise SimulationError(f"{head}: {name}: non-finite marker position (the explicit IB "
-                                  f"step became unstable){hint}")
-        if self.cells is not None:
-            sl = self._cell_rows
-            area, lam = self.cells.areas_and_stretch(X[sl])
-            i_edge = int(np.argmax(lam))
-            if lam[i_edge] > self.scene.ib.max_stretch:
-                i = int(np.searchsorted(self.cells.offsets, i_edge, side="right") - 1)
-                c = self.scene.cells[i]
-                raise SimulationError(f"{head}: cells[{i}] ({c.kind}): membrane stretched to "
-                                      f"lambda = {lam[i_edge]:.3g} > ib.max_stretch = "
-                                      f"{self.scene.ib.max_stretch:g}{hint}")
-            change = np.abs(area / self._area0 - 1)
-            i = int(np.argmax(change))
-            if change[i] > self.scene.ib.max_area_change:
-                c = self.scene.cells[i]
-                raise SimulationError(f"{head}: cells[{i}] ({c.kind}): enclosed area changed by "
-                                      f"{100 * change[i]:.3g} % > ib.max_area_change = "
-                                      f"{100 * self.scene.ib.max_area_change:g} %{hint}")
+    # -- output helpers --------------------------------------------------------------------
+    def _stem(self) -> str:
+        return self.scene.output.name or self.scene.name
 
-    def _owner(self, k: int) -> str:
-        for i, s in enumerate(self.structures.structures):
-            sl = self.structures.slice(i)
-            if sl.start <= k < sl.stop:
-                if s is self.cells:
-                    j = int(np.searchsorted(self.cells.offsets, k - sl.start, side="right") - 1)
-                    return f"cells[{j}] ({self.scene.cells[j].kind})"
-                return getattr(s, "name", f"structure {i}")
-        return f"marker {k}"
+    def _output_paths(self, directory=None):
+        d = Path(directory if directory is not None else self.scene.output.directory)
+        return d / f"{self._stem()}.h5", d / f"{self._stem()}_profile.png"
 
     def _write(self, writer, fld) -> None:
         writer.write_frame(self.solver.t, self.solver.step_count, fld)
         if self.cells is not None:
-            sl = self._cell_rows
+            sl = self.structures.slice(self.structures.structures.index(self.cells))
             X = self.structures.X[sl]
             writer.write_cells(self.cells.diagnostics(X), X)
 
-    # -- the loop --------------------------------------------------------------------------
     def _checkpoint_path(self, directory) -> Path:
         d = self._output_paths(directory)[0].parent
-        stem = self.scene.output.name or self.scene.name
-        return d / f"{stem}_step{self.solver.step_count:010d}.ckpt.h5"
+        return d / f"{self._stem()}_step{self.solver.step_count:010d}.ckpt.h5"
 
     def checkpoint(self, directory=None, frames: int = 0) -> Path:
         """Write a checkpoint of the current state (atomically) and prune old ones."""
         from .checkpoint import prune, save_checkpoint
         p = save_checkpoint(self._checkpoint_path(directory), scene_to_json(self.scene),
-                            self.solver, self.structures, frames, rng=self.rng)
-        prune(p.parent, self.scene.output.name or self.scene.name, self.scene.checkpoint.keep)
+                            self.model, frames)
+        prune(p.parent, self._stem(), self.scene.checkpoint.keep)
         return p
 
     def restore(self, path) -> int:
@@ -251,49 +234,57 @@ class Simulation:
         for d in (mine, theirs):
             for k in ("output", "machine", "checkpoint"):
                 d.pop(k, None)
+            # only the chosen solver's table matters (older files list every solver's)
+            from .registry import available_solvers
+            for name in available_solvers():
+                if name != d.get("solver"):
+                    d.pop(name, None)
         if mine != theirs:
             diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
             raise SceneError(f"--restart {str(path)!r}: the checkpoint is of a different scene "
                              f"(differs in: {', '.join(diff)})")
-        self.solver.load_state(ck["solver_state"])
-        if ck["X"].shape != self.structures.X.shape:
-            raise SceneError(f"--restart {str(path)!r}: the checkpoint has {len(ck['X'])} markers, "
-                             f"the scene {len(self.structures.X)}")
-        self.structures.X = ck["X"].copy()
-        self.structures.U = None if ck["U"] is None else ck["U"].copy()
-        if ck["rng_state"] is not None:
-            self.rng.bit_generator.state = ck["rng_state"]
+        try:
+            self.model.load_state({"solver": ck["solver_state"], "X": ck["X"], "U": ck["U"],
+                                   "rng_state": ck["rng_state"]})
+        except ValueError as exc:
+            raise SceneError(f"--restart {str(path)!r}: {exc}") from None
         return ck["frames"]
 
-    def run(self, duration: "float | None" = None, progress: bool = True, output: bool = True,
-            directory=None, restart=None) -> RunResult:
-        """Advance the scene to ``duration`` seconds from t = 0 (default: scene.time.duration).
+    # -- the loop --------------------------------------------------------------------------
+    def run(self, duration: "float | None" = None, until: "float | None" = None,
+            progress: bool = True, output: bool = True, directory=None,
+            restart=None) -> RunResult:
+        """Advance the model, calling the callbacks on their schedules.
 
-        Writes the HDF5 file (frames every output.interval) and the profile PNG when ``output``,
-        checkpoints on the scene's schedule and on SIGINT/SIGTERM (then raises
-        :class:`Interrupted` saying how to resume). ``restart`` : a checkpoint to continue from;
-        the output file is appended to, so the result equals an uninterrupted run.
+        duration : simulated time to advance from the current time [s], or until : the
+            simulated time to advance to [s] (default: scene.time.duration); both rounded up to
+            a whole number of steps.
+        output : write the HDF5 file (frames every output.interval), checkpoints on the scene's
+            schedule and the profile PNG. On SIGINT/SIGTERM a checkpoint is written and
+            :class:`Interrupted` raised, saying how to resume.
+        restart : a checkpoint to continue from; the output file is appended to, so the result
+            equals an uninterrupted run.
         """
         import signal
         import threading
 
+        if duration is not None and until is not None:
+            raise ValueError("run(): give duration or until, not both")
         sc = self.scene
         dt = self.solver.dt
-        duration = sc.time.duration if duration is None else duration
         frames0 = 0
         if restart is not None:
             frames0 = self.restore(restart)
         start = self.solver.step_count
-        n_total = max(1, int(math.ceil(duration / dt - 1e-9)))
-        if restart is None and start:
-            n_total += start  # a second run() call on the same simulation continues
+        if duration is not None:
+            n_total = start + max(1, int(math.ceil(duration / dt - 1e-9)))
+        else:
+            end = sc.time.duration if until is None else until
+            n_total = max(1, int(math.ceil(end / dt - 1e-9)))
         n_steps = max(0, n_total - start)
-        every = self._frame_steps(n_total)
-        ck = sc.checkpoint
-        ck_every = max(1, int(round(ck.interval / dt))) if ck.interval else None
-        writer = None
         h5_path, png_path = self._output_paths(directory)
         g = self.solver.ib_grid
+        writer = None
         if output:
             from .io import OutputWriter
             if restart is not None and h5_path.exists():
@@ -303,57 +294,51 @@ class Simulation:
                                       self.solver.report(), g.x, g.y[g.interior],
                                       fields=sc.output.fields, dt=dt)
                 if self.cells is not None:
-                    writer.enable_cells([c.kind for c in sc.cells], self.cells.offsets)
+                    writer.enable_cells([c.kind for c in sc.cells], self.cells.body_offsets())
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n_steps, unit="step", desc=sc.name, dynamic_ncols=True,
                        mininterval=0.5)
-        stop = []
+        signals = []
         handlers = {}
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                handlers[sig] = signal.signal(sig, lambda s, f: stop.append(s))
+                handlers[sig] = signal.signal(sig, lambda s, f: signals.append(s))
+        own = self._run_callbacks(writer, directory, output)
+        user = list(self.callbacks.values())
         t0 = _time.perf_counter()
-        last_wall_ck = t0
+        for cb in own + user:
+            cb._last_wall = t0
+        self._stop_reason = None
         try:
             if writer is not None and self.solver.step_count == 0:
                 self._write(writer, self.solver.fields())
             done = 0
-            gi = sc.ib.guard_interval
-            while done < n_steps:
+            while done < n_steps and self._stop_reason is None:
                 sc_ = self.solver.step_count
-                chunk = min(every - (sc_ % every), gi - (sc_ % gi), n_steps - done)
-                if ck_every:
-                    chunk = min(chunk, ck_every - (sc_ % ck_every))
-                try:
-                    for _ in range(chunk):
-                        self.scheme.step(self.solver, self.coupling, self.structures)
-                except SimulationError as exc:
-                    hint = self._hint()
-                    who = f"{self._owner(exc.marker)}, " if exc.marker is not None else ""
-                    raise SimulationError(f"step {self.solver.step_count}, t = {self.solver.t:.6g} s: "
-                                          f"{who}{exc}{hint}", marker=exc.marker) from None
+                chunk = n_steps - done
+                for cb in own + user:
+                    if not isinstance(cb.schedule, WallTimeInterval):
+                        k = cb.schedule.period(dt)
+                        chunk = min(chunk, k - sc_ % k)
+                self.model.step(chunk)
                 done += chunk
                 if bar is not None:
                     bar.update(chunk)
-                self._guard()
-                if self.solver.step_count % every == 0 or done == n_steps:
-                    fld = self.solver.fields()
-                    if not np.all(np.isfinite(fld["velocity"])):
-                        raise SimulationError(
-                            f"step {self.solver.step_count}, t = {self.solver.t:.6g} s: "
-                            "non-finite fluid velocity (the run became unstable)")
-                    if writer is not None:
-                        self._write(writer, fld)
-                nf = writer.n_frames if writer is not None else 0
+                last = done == n_steps
                 now = _time.perf_counter()
-                if output and ((ck_every and self.solver.step_count % ck_every == 0)
-                               or (ck.wall_interval and now - last_wall_ck >= ck.wall_interval)):
-                    self.checkpoint(directory, nf)
-                    last_wall_ck = now
-                if stop and done < n_steps:
-                    p = self.checkpoint(directory, nf)
+                fired = set()
+                for cb in own + user:
+                    # the guard and a frame also at the end; the run's callbacks first
+                    if cb.due(self.solver.step_count, dt, now) or (last and cb in own[:2]):
+                        cb.func(self)
+                        cb._last_wall = _time.perf_counter()
+                        fired.add(id(cb))
+                if self._stop_reason is not None and id(own[1]) not in fired:
+                    own[1].func(self)          # the last frame of a run a callback ended
+                if signals and done < n_steps and self._stop_reason is None:
+                    p = self.checkpoint(directory, writer.n_frames if writer is not None else 0)
                     raise Interrupted(
                         f"interrupted at step {self.solver.step_count}, t = {self.solver.t:.6g} s; "
                         f"checkpoint written to {p}; resume with: ibframe run SCENE --restart {p}",
@@ -369,7 +354,7 @@ class Simulation:
                 writer.set_attr("wall_seconds", wall)
                 writer.set_attr("structure_reports", json.dumps(struct_reports, default=float))
                 writer.close()
-        nodes = g.nx * g.ny if g.periodic_y else g.nx * (g.ny - 2 * g.pad)  # updated nodes
+        steps = self.solver.step_count - start
         err = self.profile_error()
         png = None
         if output and sc.output.profile_plot:
@@ -377,19 +362,43 @@ class Simulation:
             y, ux, exact = self.profile()
             png = plot_profile(y, ux, exact, png_path, title=f"{sc.name}: t = {self.solver.t:.4g} s "
                                f"({self.solver.name})", error=err)
-        return RunResult(h5_path=h5_path if output else None, profile_png=png, steps=n_steps,
+        return RunResult(h5_path=h5_path if output else None, profile_png=png, steps=steps,
                          t=self.solver.t, wall_seconds=wall,
-                         mlups=nodes * n_steps / max(wall, 1e-12) / 1e6,
+                         mlups=self.solver.node_count * steps / max(wall, 1e-12) / 1e6,
                          report=self.solver.report(), profile_error=err,
-                         structures=struct_reports)
+                         structures=struct_reports, stopped=self._stop_reason)
 
+    def _checked_fields(self) -> dict:
+        fld = self.solver.fields()
+        if not np.all(np.isfinite(fld["velocity"])):
+            raise SimulationError(f"step {self.solver.step_count}, t = {self.solver.t:.6g} s: "
+                                  "non-finite fluid velocity (the run became unstable)")
+        return fld
 
-class Interrupted(SimulationError):
-    """The run was stopped by SIGINT/SIGTERM after writing a checkpoint (``checkpoint``)."""
+    def _run_callbacks(self, writer, directory, output: bool) -> list[Callback]:
+        """The run's own callbacks, in the order they act at a step: guard, frame (these two
+        first: they also act at the end of a run), checkpoints."""
+        sc = self.scene
+        cbs = [Callback(lambda s: s.model.guard(), IterationInterval(sc.ib.guard_interval),
+                        "guard")]
+        interval = sc.output.interval if sc.output.interval is not None else sc.time.duration / 10
 
-    def __init__(self, message: str, checkpoint=None):
-        super().__init__(message)
-        self.checkpoint = checkpoint
+        def frame(s):
+            fld = s._checked_fields()
+            if writer is not None:
+                s._write(writer, fld)
+
+        cbs.append(Callback(frame, TimeInterval(interval), "frames"))
+        ck = sc.checkpoint
+        if output:
+            def checkpoint(s):
+                s.checkpoint(directory, writer.n_frames if writer is not None else 0)
+            if ck.interval:
+                cbs.append(Callback(checkpoint, TimeInterval(ck.interval), "checkpoints"))
+            if ck.wall_interval:
+                cbs.append(Callback(checkpoint, WallTimeInterval(ck.wall_interval),
+                                    "wall_checkpoints"))
+        return cbs
 
 
 def build(scene: Scene, structures: "StructureSet | None" = None) -> Simulation:

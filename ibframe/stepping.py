@@ -1,4 +1,8 @@
-"""IB time schemes, written once over the FluidSolver / IBCoupling / StructureSet interfaces."""
+"""IB time schemes, written once over the FluidSolver / IBCoupling / StructureSet interfaces.
+
+A scheme is a class with ``step(solver, coupling, structures)`` advancing one ``solver.dt``,
+registered by name with :func:`register_scheme`; a scene picks it with ``ib.scheme``.
+"""
 from __future__ import annotations
 
 
@@ -29,9 +33,9 @@ def _own(X):
     return X if ok else None
 
 
-@register_scheme("seed")
-class SeedScheme:
-    """The explicit IB step of Crowl & Fogelson 2010, section 2.3 (eq. 8, 11, 9):
+@register_scheme("explicit")
+class ExplicitScheme:
+    """The explicit (forward Euler) IB step of Crowl & Fogelson 2010, section 2.3 (eq. 8, 11, 9):
 
     1. marker forces F^n = F(X^n)          (structure laws)
     2. f^n = spread(F^n, X^n)              (eq. 8)

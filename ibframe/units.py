@@ -37,16 +37,19 @@ class UnitError(ValueError):
     """A value could not be read as a quantity of the expected dimension (message is one line)."""
 
 
-def parse_quantity(value, dim: str) -> float:
-    """Convert ``value`` (a string such as ``"1.2 cP"``) to a float in SI units.
+def parse_quantity(value, dim: str, bare_si: bool = False) -> float:
+    """Convert ``value`` (a string such as ``"1.2 cP"``, or a pint quantity) to a float in SI
+    units.
 
     Parameters
     ----------
-    value : str
-        Number followed by a unit. Bare numbers are refused for dimensional quantities: the
-        unit must be written, so a value typed from a paper cannot be misread.
+    value : str, pint.Quantity, or (with ``bare_si``) a number
+        Number followed by a unit. Bare numbers are refused for dimensional quantities unless
+        ``bare_si``: in a scene file the unit must be written, so a value typed from a paper
+        cannot be misread. Quantities of any pint registry are accepted.
     dim : str
         One of :data:`DIMENSIONS`.
+    bare_si : read a plain int or float as the magnitude in SI units (Python callers).
 
     Returns
     -------
@@ -55,6 +58,12 @@ def parse_quantity(value, dim: str) -> float:
     """
     si, example = DIMENSIONS[dim]
     pretty = dim.replace("_", " ")
+    if isinstance(value, pint.Quantity):
+        return _to_si(ureg.Quantity(value.magnitude, str(value.units)), str(value), dim)
+    if bare_si and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(float(value)):
+            raise UnitError(f"'{value}' is not a finite number")
+        return float(value)
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise UnitError(f"expected a {pretty} written as a string with its unit, e.g. '{example}'")
     if isinstance(value, (int, float)):
@@ -65,6 +74,12 @@ def parse_quantity(value, dim: str) -> float:
         raise UnitError(f"cannot read '{value}' as a {pretty}; write e.g. '{example}'") from None
     if not isinstance(q, pint.Quantity):
         raise UnitError(f"cannot read '{value}' as a {pretty}; write e.g. '{example}'")
+    return _to_si(q, value, dim)
+
+
+def _to_si(q, value, dim: str) -> float:
+    si, example = DIMENSIONS[dim]
+    pretty = dim.replace("_", " ")
     if q.dimensionless:
         raise UnitError(f"missing unit: write the {pretty} with its unit, e.g. '{example}'")
     if q.dimensionality != _dimensionality(dim):

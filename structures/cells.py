@@ -110,4 +110,5 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
                 if np.any(_inside(polys[i], Pj)) or np.any(_inside(Pj, polys[i])):
                     raise CellError(f"{_label(i, scene.cells[i])}: overlaps cells[{j}] "
                                     f"({scene.cells[j].kind}); move cells[{i}].center")
-    return MembraneSet(params, Lx, initial=initial)
+    return MembraneSet(params, Lx, initial=initial, max_stretch=scene.ib.max_stretch,
+                       max_area_change=scene.ib.max_area_change)

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from ibframe.structure import Structure
+
 from . import _kernels
 from .shapes import place, rest_shape
 
@@ -59,7 +61,7 @@ def _turning_angles(X: np.ndarray) -> np.ndarray:
     return np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1))
 
 
-class MembraneSet:
+class MembraneSet(Structure):
     """All closed membranes of a scene as one structure (one force kernel call per step).
 
     The rest curvature comes from the cell's *reference* shape; for the seed's red cells that is
@@ -71,13 +73,18 @@ class MembraneSet:
     ----------
     cells : list of CellParams. Lx : periodic length in x [m].
     initial : optional list (per cell) of (N_i, 2) initial positions [m] (absolute).
+    max_stretch, max_area_change : the blow-up guard's bounds (:meth:`guard`; the scene's
+        ib.max_stretch and ib.max_area_change).
     """
 
     name = "cells"
 
-    def __init__(self, cells, Lx: float, initial=None):
+    def __init__(self, cells, Lx: float, initial=None, max_stretch: float = 3.0,
+                 max_area_change: float = 0.2):
         self.cells = list(cells)
         self.Lx = float(Lx)
+        self.max_stretch = float(max_stretch)
+        self.max_area_change = float(max_area_change)
         X0, nxt, prv, L0, th0, ell, law, c1, c2, EB, offs = [], [], [], [], [], [], [], [], [], [], [0]
         self.reference = []
         for i, c in enumerate(self.cells):
@@ -116,6 +123,47 @@ class MembraneSet:
         self._F = np.zeros_like(self._X0)
         self._work = np.empty((7, len(self._X0)))
         self._iL02 = 1.0 / self.L0 ** 2         # rest lengths are fixed
+        self._area0 = self.areas(self._X0)      # the guard's reference areas
+
+    # -- the Structure contract beyond forces ----------------------------------------------
+    def body_offsets(self) -> np.ndarray:
+        return self.offsets
+
+    def body_label(self, i: int) -> str:
+        return f"cells[{i}] ({self.cells[i].kind})"
+
+    def guard(self, X: np.ndarray) -> "str | None":
+        """A membrane edge stretched past ``max_stretch``, or a cell whose enclosed area changed by
+        more than ``max_area_change`` (one numba pass)."""
+        if not len(self.cells):
+            return None
+        area, lam = self.areas_and_stretch(X)
+        i_edge = int(np.argmax(lam))
+        if lam[i_edge] > self.max_stretch:
+            i = int(np.searchsorted(self.offsets, i_edge, side="right") - 1)
+            return (f"{self.body_label(i)}: membrane stretched to lambda = {lam[i_edge]:.3g} > "
+                    f"ib.max_stretch = {self.max_stretch:g}")
+        change = np.abs(area / self._area0 - 1)
+        i = int(np.argmax(change))
+        if change[i] > self.max_area_change:
+            return (f"{self.body_label(i)}: enclosed area changed by {100 * change[i]:.3g} % > "
+                    f"ib.max_area_change = {100 * self.max_area_change:g} %")
+        return None
+
+    def stiffness(self) -> np.ndarray:
+        """(n_cells,) linearised stretching stiffness E [N/m] of each membrane: 2 (G + 2K) for
+        the Skalak law (Crowl & Fogelson 2010, eq. 12, linearised about the rest length),
+        2 S for the Hookean T = S (lambda^2 - 1)."""
+        return np.array([2 * (c.shear_modulus + 2 * c.area_modulus) if c.tension_law == "skalak"
+                         else 2 * c.stiffness for c in self.cells])
+
+    def stable_dt(self, scale: float) -> "tuple[float, int] | None":
+        """dt_max = c mu h / E of the stiffest cell (``scale`` = c mu h)."""
+        if not len(self.cells):
+            return None
+        E = self.stiffness()
+        i = int(np.argmax(E))
+        return (scale / E[i], i) if E[i] > 0 else None
 
     @property
     def n_markers(self) -> int:

@@ -18,6 +18,8 @@ import dataclasses
 
 import numpy as np
 
+from ibframe.structure import Structure
+
 
 @dataclasses.dataclass(frozen=True)
 class TetheredWallParams:
@@ -38,7 +40,7 @@ class TetheredWallParams:
             raise ValueError("the wall length must be a whole number of marker spacings")
 
 
-class TetheredWall:
+class TetheredWall(Structure):
     """One wall as a structure (see module docstring). Markers are numbered along +x."""
 
     def __init__(self, params: TetheredWallParams, name: str = "wall"):

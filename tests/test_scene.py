@@ -27,7 +27,7 @@ def test_overrides_and_solver(poiseuille_dict):
     s = load_scene(poiseuille_dict, overrides=["time.dt='7e-8 s'", "lbm.collision=bgk"],
                    solver="lbm")
     assert s.time.dt == pytest.approx(7e-8, rel=1e-12)
-    assert s.lbm.collision == "bgk"
+    assert s.solver_options.collision == "bgk" and s.options_for("lbm") is s.solver_options
 
 
 def _with(d, section, key, value):

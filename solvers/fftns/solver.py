@@ -34,11 +34,16 @@ from ibframe.scene import grid_shape
 
 from . import _kernels
 from .fft import FAST_PRIMES, FFT2, largest_prime_factor
+from .options import FFTNSMachine, FFTNSOptions
 
 #: largest stable dt of explicit IB with tethered walls = C sqrt(rho h / kappa); C measured by
 #: ``ibframe validate tether-stability --solver fftns --resolutions 16,32`` (3.264-3.274 over
 #: kappa = 1e8..1e11 N/m^3 and h = 1.56, 3.13 um; cosine4 kernel, markers at h/2, Stokes).
 TETHER_DT_COEFF = 3.26
+
+#: largest stable dt of explicit IB with membranes = c mu h / E (see the LBM solver), per IB
+#: scheme, measured by ``ibframe validate stiff-membrane --solver fftns``
+MEMBRANE_DT_COEFFICIENT = {"explicit": 111.9, "midpoint": 107.6}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,10 +87,9 @@ class FFTNSSolver(FluidSolver):
     """
 
     name = "fftns"
-    tether_dt_coefficient = TETHER_DT_COEFF
-    #: largest stable dt of explicit IB with membranes = c mu h / E (see the LBM solver),
-    #: measured by ``ibframe validate stiff-membrane --solver fftns``
-    membrane_dt_coefficient = {"seed": 111.9, "midpoint": 107.6}
+    options = FFTNSOptions
+    machine_options = FFTNSMachine
+    option_noun = "an FFT-solver option"
 
     def __init__(self, config: FFTNSConfig):
         self.config = c = config
@@ -135,7 +139,8 @@ class FFTNSSolver(FluidSolver):
         nx, ny = grid_shape(scene.domain)
         h = scene.domain.width / ny
         d = drive_of(scene)
-        o = scene.fftns
+        o = scene.solver_options
+        m = scene.machine_options
         gap_rows = 0
         if not d.walls.periodic_y:
             delta = get_delta(scene.ib.delta)
@@ -187,9 +192,9 @@ class FFTNSSolver(FluidSolver):
                           rho=scene.fluid.density, mu=scene.fluid.viscosity, walls=d.walls,
                           body_force=d.body_force, advection=o.advection,
                           tether_stiffness=o.tether_stiffness, marker_spacing=o.marker_spacing,
-                          fft_backend=scene.machine.fft_backend, threads=int(threads),
+                          fft_backend=m.fft_backend, threads=int(threads),
                           planning={"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE",
-                                    "patient": "FFTW_PATIENT"}[scene.machine.fft_planning])
+                                    "patient": "FFTW_PATIENT"}[m.fft_planning])
         return cls(cfg)
 
     def wall_markers(self) -> list[dict]:
@@ -307,12 +312,18 @@ class FFTNSSolver(FluidSolver):
                 "tether_dt_limit_s": None if c.walls.periodic_y else self.tether_dt_limit(),
                 "fft_backend": self.fft.backend, "threads": c.threads}
 
-    @classmethod
-    def benchmark(cls, size: int = 256, precision: str = "float64", threads: int = 0,
-                  steps: "int | None" = None) -> dict:
-        """``ibframe bench fftns``: seconds per coupled step on a size x size box with walls."""
-        from .bench import bench_fftns
-        return bench_fftns(size, threads=threads, steps=steps)
+    def headline(self) -> dict:
+        r = self.report()
+        return {k: r[k] for k in ("solver", "nx", "ny_box", "advection", "tether_stiffness_N_m3",
+                                  "tether_dt_limit_s", "fft_backend") if r[k] is not None}
+
+    def membrane_dt_coefficient(self, scheme: str) -> "float | None":
+        return MEMBRANE_DT_COEFFICIENT.get(scheme)
+
+    @property
+    def node_count(self) -> int:
+        """The whole periodic box (the fluid beyond the walls is solved for too)."""
+        return self.config.nx * self.config.ny_box
 
 
 def _good_size(n: int) -> int:

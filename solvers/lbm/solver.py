@@ -15,15 +15,19 @@ import math
 
 import numpy as np
 
-from ibframe.errors import SceneError, SimulationError
+from ibframe.delta import get_delta
+from ibframe.errors import SceneError
 from ibframe.fluid import FluidSolver, WallSpec
 from ibframe.flow import drive_of
 from ibframe.grid import IBGrid, fill_ghosts_odd
 from ibframe.scene import grid_shape
 
 from . import _kernels
+from .options import LBMOptions
 
-GHOST = 2  # ghost rows beyond each wall (the 4-point delta's half support)
+#: largest stable dt of explicit IB with membranes = c mu h / E, c per IB scheme, measured by
+#: ``ibframe validate stiff-membrane --solver lbm`` (seed RBC, h = 1/7 um, 1100 1/s)
+MEMBRANE_DT_COEFFICIENT = {"explicit": 36.4, "midpoint": 44.2}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +69,9 @@ class LBMConfig:
     nx, ny : lattice nodes along x and y (physical rows). units : LatticeUnits.
     walls : WallSpec. body_force : uniform (fx, fy) [N/m^3]. collision : 'bgk' | 'trt'.
     trt_magic : Lambda. dtype : population storage dtype. u_max : expected largest speed [m/s].
-    max_mach : refuse a run whose expected Mach number exceeds this.
+    max_mach : refuse a run whose expected Mach number exceeds this. ghost : rows beyond each
+    wall on which the IB spreads and interpolates (the delta kernel's ``wall_rows``; Crowl &
+    Fogelson 2010, section 2.4, use two for the 4-point cosine kernel).
     """
 
     nx: int
@@ -79,6 +85,7 @@ class LBMConfig:
     u_max: float = 0.0
     max_mach: float = 0.1
     max_density_deviation: float = 0.05
+    ghost: int = 2
 
     def check(self) -> None:
         """Raise SceneError for parameters the LBM cannot run (before any allocation)."""
@@ -112,8 +119,9 @@ class LBMConfig:
 class LBMSolver(FluidSolver):
     """D2Q9 LBM (see module docstring) implementing the FluidSolver contract.
 
-    IB grid: the lattice (nodes at x = (i + 1/2) h, y = (j + 1/2) h) plus ``GHOST`` rows beyond
-    each wall; fully periodic boxes have no ghost rows.
+    IB grid: the lattice (nodes at x = (i + 1/2) h, y = (j + 1/2) h) plus ``config.ghost`` rows
+    beyond each wall (as many as the delta kernel's stencil needs there); fully periodic boxes
+    have no ghost rows.
 
     Velocity reported by :meth:`velocity` after a step from t^n to t^{n+1}: the Guo velocity
     v^n = (sum_i e_i f_i + F^n dt / 2) / rho computed from the populations at t^n and the force of
@@ -126,9 +134,8 @@ class LBMSolver(FluidSolver):
     """
 
     name = "lbm"
-    #: largest stable dt of explicit IB with membranes = c mu h / E, c per IB scheme, measured
-    #: by ``ibframe validate stiff-membrane --solver lbm`` (seed RBC, h = 1/7 um, 1100 1/s)
-    membrane_dt_coefficient = {"seed": 36.4, "midpoint": 44.2}
+    options = LBMOptions
+    option_noun = "an LBM option"
 
     def __init__(self, config: LBMConfig):
         config.check()
@@ -140,7 +147,7 @@ class LBMSolver(FluidSolver):
         self.step_count = 0
         nx, ny = config.nx, config.ny
         periodic = config.walls.periodic_y
-        self.goff = 0 if periodic else GHOST
+        self.goff = 0 if periodic else config.ghost
         self.ib_grid = IBGrid(nx=nx, ny=ny + 2 * self.goff, h=u.h, x0=0.5 * u.h,
                               y0=(0.5 - self.goff) * u.h, periodic_y=periodic, pad=self.goff)
         self._f = np.zeros((9, ny, _kernels.padded_nx(nx)), dtype=self.dtype)
@@ -175,16 +182,18 @@ class LBMSolver(FluidSolver):
         units = LatticeUnits(h=h, dt=scene.time.dt, rho0=scene.fluid.density,
                              nu=scene.fluid.viscosity / scene.fluid.density)
         from ibframe.resources import check_memory
-        item = 4 if scene.lbm.precision == "float32" else 8
-        nodes = (ny + 2 * GHOST) * _kernels.padded_nx(nx)
+        o = scene.solver_options
+        ghost = int(math.ceil(get_delta(scene.ib.delta).support / 2))  # TODO: delta property
+        item = 4 if o.precision == "float32" else 8
+        nodes = (ny + 2 * ghost) * _kernels.padded_nx(nx)
         # populations (9), the solver's force copy, velocity (2 + 2) and density (1), the
         # coupling's force buffer (2), all in the solver's precision: 16 items; the estimate
         # also adds 32 B per node (an upper bound, as quoted in the bad-scene catalogue)
         check_memory(nodes * (14 * item + 32), f"a {nx} x {ny} lattice")
         cfg = LBMConfig(nx=nx, ny=ny, units=units, walls=d.walls, body_force=d.body_force,
-                        collision=scene.lbm.collision, trt_magic=scene.lbm.trt_magic,
-                        dtype=scene.lbm.precision, u_max=d.u_max, max_mach=scene.lbm.max_mach,
-                        max_density_deviation=scene.lbm.max_density_deviation)
+                        collision=o.collision, trt_magic=o.trt_magic, dtype=o.precision,
+                        u_max=d.u_max, max_mach=o.max_mach,
+                        max_density_deviation=o.max_density_deviation, ghost=ghost)
         return cls(cfg)
 
     # -- state -----------------------------------------------------------------------------
@@ -353,15 +362,16 @@ class LBMSolver(FluidSolver):
         rho, _ = self._moments()
         return float(np.max(np.abs(rho.astype(np.float64) - 1.0)))
 
-    @classmethod
-    def benchmark(cls, size: int = 1024, precision: str = "float64", threads: int = 0,
-                  steps: "int | None" = None) -> dict:
-        """``ibframe bench lbm``: MLUPS of the fused stream-collide kernel, size x size channel."""
-        import numba
+    def diagnostics(self) -> dict:
+        return {"max density variation |rho - rho0| / rho0": self.density_variation()}
 
-        from .bench import bench_kernel
-        n = threads or numba.config.NUMBA_NUM_THREADS
-        return bench_kernel(size, precision=precision, threads=n, steps=steps)
+    def membrane_dt_coefficient(self, scheme: str) -> "float | None":
+        return MEMBRANE_DT_COEFFICIENT.get(scheme)
+
+    def headline(self) -> dict:
+        r = self.report()
+        return {k: r[k] for k in ("solver", "collision", "tau", "mach_expected", "nx", "ny",
+                                  "precision")}
 
     def report(self) -> dict:
         cfg, u = self.config, self.config.units

@@ -1,0 +1,197 @@
+"""The model: a fluid solver, the IB coupling on its grid, the structures and an IB time scheme.
+
+A :class:`Model` is what a scene describes, made runnable one step at a time: ``step()``, the
+simulated time ``t``, its complete state for checkpoints (``state()`` / ``load_state()``) and a
+cheap blow-up ``guard()``. It owns no loop, no files and no clock: :class:`ibframe.simulation.
+Simulation` runs a model with callbacks (frames, guards, checkpoints, progress, user code).
+Everything solver- or structure-specific is reached through the registry and the contracts
+(:mod:`ibframe.fluid`, :mod:`ibframe.structure`), so a new solver or structure changes nothing
+here.
+"""
+from __future__ import annotations
+
+import dataclasses
+import warnings as _warnings
+
+import numpy as np
+
+from .coupling import IBCoupling
+from .errors import IbframeWarning, SimulationError
+from .flow import analytic_ux
+from .registry import get_solver, get_structure
+from .scene import Scene, grid_shape as scene_grid_shape
+from .stepping import get_scheme
+from .structure import StructureSet
+
+
+def set_threads(n: int) -> int:
+    """Set numba's thread count to n (0: all cores; clipped to what numba has); returns it."""
+    import numba
+    n = int(n) if n else numba.config.NUMBA_NUM_THREADS
+    n = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n
+
+
+class Model:
+    """A scene made steppable.
+
+    Attributes
+    ----------
+    scene : the frozen Scene (with randomly packed cells listed as ``cells``, so that it reruns
+        the same cells). solver : its FluidSolver. coupling : the IBCoupling on the solver's grid.
+    structures : the StructureSet (cells, then the walls a solver asks for). cells : the
+        structure built from ``scene.cells`` (None without cells). scheme : the IB time scheme.
+    rng : the run's random-number generator (``Scene.seed``; saved in checkpoints).
+    warnings : one-line warnings about the set-up (also issued as IbframeWarning).
+    threads : numba threads in use.
+    """
+
+    def __init__(self, scene: Scene, structures: "StructureSet | None" = None):
+        self.scene = scene
+        self.threads = set_threads(scene.machine.threads)
+        self.solver = get_solver(scene.solver).from_scene(scene)
+        self.warnings = list(self.solver.warnings())
+        if self.solver.numba_threads is not None:
+            set_threads(self.solver.numba_threads)
+        self.coupling = IBCoupling(self.solver.ib_grid, scene.ib.delta, dtype=self.solver.dtype)
+        self.structures = structures if structures is not None else StructureSet()
+        self.rng = np.random.default_rng(scene.seed)
+        g = self.solver.ib_grid
+        nx_, ny_ = scene_grid_shape(scene.domain)
+        walls = scene.domain.y_boundary == "walls"
+        if scene.packing.hematocrit > 0 or scene.packing.platelets > 0:
+            packed = get_structure("cell_packing")(scene, g.h, nx_ * g.h, walls, ny_ * g.h,
+                                                   self.rng)
+            # the packed cells join [[cells]] and the [packing] table is emptied, so the scene
+            # saved in outputs and checkpoints reruns the same cells without packing again
+            scene = self.scene = dataclasses.replace(scene, cells=scene.cells + tuple(packed),
+                                                     packing=type(scene.packing)())
+        self.cells = None
+        if scene.cells:
+            self.cells = get_structure("cells")(scene, g.h, nx_ * g.h, walls, ny_ * g.h)
+            self.structures.add([self.cells])
+            self.warnings += self._membrane_dt_warnings()
+            coarse = [i for i, c in enumerate(scene.cells) if c.marker_spacing > 0.5]
+            if coarse:
+                self.warnings.append(f"cells{coarse}: marker_spacing above h/2: cells may leak "
+                                     "or interpenetrate (Crowl & Fogelson 2010, section 2.2)")
+        # solvers on a periodic box ask for walls made of tethered IB points (built here, through
+        # the registry, so the core never imports the structures package)
+        wall_specs = self.solver.wall_markers()
+        if wall_specs:
+            wall_cls = get_structure("tethered_wall")
+            self.structures.add([wall_cls.from_spec(**spec) for spec in wall_specs])
+        self.scheme = get_scheme(scene.ib.scheme)
+        for w in self.warnings:
+            _warnings.warn(w, IbframeWarning, stacklevel=3)
+        f0 = None
+        if self.structures.n_markers:
+            X = self.structures.X
+            st = self.coupling.stencil(X)      # checked: names a marker outside the channel
+            f0 = self.coupling.spread(X, self.structures.forces(X, 0.0), stencil=st).copy()
+        self.solver.initialize(force=f0)
+
+    # -- time ------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated time of the state [s]."""
+        return self.solver.t
+
+    @property
+    def dt(self) -> float:
+        """Time step [s]."""
+        return self.solver.dt
+
+    @property
+    def step_count(self) -> int:
+        """Steps taken since t = 0."""
+        return self.solver.step_count
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps of the IB scheme. A marker that leaves the channel or becomes
+        non-finite raises SimulationError naming its body, the step and the time."""
+        try:
+            for _ in range(n):
+                self.scheme.step(self.solver, self.coupling, self.structures)
+        except SimulationError as exc:
+            who = f"{self.structures.owner(exc.marker)}, " if exc.marker is not None else ""
+            raise SimulationError(f"{self._head()}: {who}{exc}{self.hint()}",
+                                  marker=exc.marker) from None
+
+    # -- checks ----------------------------------------------------------------------------
+    def _head(self) -> str:
+        return f"step {self.solver.step_count}, t = {self.solver.t:.6g} s"
+
+    def hint(self) -> str:
+        """The first set-up warning (e.g. the explicit-IB dt limit), as a hint for an error."""
+        return f" ({self.warnings[0]})" if self.warnings else ""
+
+    def guard(self) -> None:
+        """Cheap blow-up checks, raising SimulationError: the structures' first (naming the body
+        says most: non-finite markers, membrane stretch, cell area), then the solver's own
+        (density, Mach, finite)."""
+        msg = self.structures.guard()
+        if msg is not None:
+            raise SimulationError(f"{self._head()}: {msg}{self.hint()}")
+        msg = self.solver.guard()
+        if msg is not None:
+            raise SimulationError(f"{self._head()}: {self.solver.name}: {msg}{self.hint()}")
+
+    def membrane_dt_limit(self) -> "tuple[float, str] | None":
+        """(estimated largest stable dt [s] of the explicit IB step, the body that sets it):
+        dt_max = c mu h / E, c measured per solver and scheme
+        (:meth:`ibframe.fluid.FluidSolver.membrane_dt_coefficient`), E from the structures
+        (:meth:`ibframe.structure.Structure.stable_dt`); None when either is unknown."""
+        c = self.solver.membrane_dt_coefficient(self.scene.ib.scheme)
+        if c is None:
+            return None
+        return self.structures.stable_dt(c * self.scene.fluid.viscosity * self.solver.ib_grid.h)
+
+    def _membrane_dt_warnings(self) -> list[str]:
+        lim = self.membrane_dt_limit()
+        if lim is None or self.solver.dt <= lim[0]:
+            return []
+        dt_max, who = lim
+        return [f"time.dt = {self.solver.dt:.3g} s exceeds the estimated explicit-IB limit of "
+                f"{who}, {dt_max:.3g} s, by {self.solver.dt / dt_max:.2g}x: expect "
+                "the run to blow up; reduce time.dt (or the membrane moduli)"]
+
+    # -- diagnostics -----------------------------------------------------------------------
+    def profile(self):
+        """(y [m], x-averaged u_x [m/s], analytic u_x or None) at the current time."""
+        fld = self.solver.fields()
+        g = self.solver.ib_grid
+        y = g.y[g.interior]
+        ux = fld["velocity"][0].mean(axis=1)
+        return y, ux, analytic_ux(self.scene, y, self.solver.t)
+
+    def profile_error(self) -> "float | None":
+        """Relative L2 error of the x-averaged velocity profile against the analytic one."""
+        y, ux, exact = self.profile()
+        if exact is None:
+            return None
+        norm = np.linalg.norm(exact)
+        if norm == 0:
+            return float(np.linalg.norm(ux - exact))
+        return float(np.linalg.norm(ux - exact) / norm)
+
+    # -- state -----------------------------------------------------------------------------
+    def state(self) -> dict:
+        """Everything needed to continue bit for bit: {'solver': the solver's state, 'X', 'U',
+        'rng_state'} (arrays copied)."""
+        U = self.structures.U
+        return {"solver": self.solver.state(), "X": self.structures.X.copy(),
+                "U": None if U is None else U.copy(), "rng_state": self.rng.bit_generator.state}
+
+    def load_state(self, state: dict) -> None:
+        """Restore what :meth:`state` returned (same scene). Raises ValueError on a marker-count
+        mismatch."""
+        if state["X"].shape != self.structures.X.shape:
+            raise ValueError(f"the state has {len(state['X'])} markers, the model "
+                             f"{len(self.structures.X)}")
+        self.solver.load_state(state["solver"])
+        self.structures.X = np.array(state["X"], dtype=np.float64)
+        self.structures.U = None if state["U"] is None else np.array(state["U"])
+        if state.get("rng_state") is not None:
+            self.rng.bit_generator.state = state["rng_state"]
