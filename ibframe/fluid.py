@@ -55,6 +55,9 @@ class FluidSolver(abc.ABC):
     #: how an error names one of this solver's options when it is given in another solver's
     #: table ("lbm.tether_stiffness: an FFT-solver option, not a key of [lbm] ...")
     option_noun: str = "an option of another solver"
+    #: whether the solver can run a walled channel (its own walls, or tethered IB walls through
+    #: :meth:`wall_markers`); one that cannot refuses such a scene in :meth:`from_scene`
+    supports_walls: bool = True
     #: threads the solver wants numba's pool to use (None: the scene's machine.threads); a solver
     #: whose own library runs a thread pool (FFTW) asks for 1 so the two pools do not fight
     numba_threads: "int | None" = None

@@ -131,7 +131,7 @@ class Domain:
 
 @_scene_dataclass
 class Fluid:
-    """A Newtonian fluid (the seed's plasma)."""
+    """A Newtonian fluid (Crowl & Fogelson's plasma)."""
 
     viscosity: Quantity("dynamic_viscosity", gt=0)
     """Dynamic viscosity mu, e.g. '1.2 cP'."""
@@ -150,7 +150,7 @@ class Flow:
     pressure_drop: Optional[Quantity("pressure_gradient")] = None
     """-dp/dx, the pressure drop per unit length (positive drives flow in +x), e.g. '1e5 Pa/m'."""
     wall_shear_rate: Optional[Quantity("rate")] = None
-    """Target wall shear rate of plane Poiseuille flow, e.g. '1100 1/s' (seed section 4.1)."""
+    """Target wall shear rate of plane Poiseuille flow, e.g. '1100 1/s' (Crowl & Fogelson 2010, section 4.1)."""
     bottom_wall_velocity: Optional[Quantity("velocity")] = None
     """x-velocity of the wall at y = 0 (Couette), e.g. '0 m/s'."""
     top_wall_velocity: Optional[Quantity("velocity")] = None
@@ -174,7 +174,7 @@ class IBOptions:
     """Immersed-boundary coupling options."""
 
     delta: str = "cosine4"
-    """Regularised delta kernel: 'cosine4' (seed eq. 10), 'peskin4', 'roma3'."""
+    """Regularised delta kernel: 'cosine4' (Crowl & Fogelson 2010, eq. 10), 'peskin4', 'roma3'."""
     scheme: Annotated[str, BeforeValidator(lambda v: _SCHEME_ALIASES.get(v, v))] = "explicit"
     """IB time scheme, by registry name: 'explicit' (Crowl & Fogelson 2010, section 2.3: forces
     at X^n, spread, fluid step, interpolate, move) or 'midpoint' (second order: forces at the
@@ -219,13 +219,13 @@ class Checkpoint:
 class Cell:
     """One immersed cell (an array of tables ``[[cells]]`` in the scene file).
 
-    Moduli left out take the seed's values: Table I for 'rbc' (Skalak G = 6e-3 dyn/cm,
+    Moduli left out take the values of Crowl & Fogelson 2010: Table I for 'rbc' (Skalak G = 6e-3 dyn/cm,
     K = 5e2 dyn/cm, EB = 2e-12 dyn cm), Table II for 'platelet' and 'ellipse' (Hooke
     S = 1e-1 dyn/cm, EB = 2e-11 dyn cm).
     """
 
     kind: Literal["rbc", "platelet", "ellipse"]
-    """'rbc' (biconcave rest shape, seed eq. 14-15), 'platelet' (circle), 'ellipse'."""
+    """'rbc' (biconcave rest shape, Crowl & Fogelson 2010, eq. 14-15), 'platelet' (circle), 'ellipse'."""
     center: tuple[Quantity("length"), Quantity("length")]
     """Centre (x, y), e.g. ['20 um', '25 um']."""
     angle_deg: Number() = 0.0
@@ -247,7 +247,7 @@ class Cell:
     bending_modulus: Optional[Quantity("bending_modulus", ge=0)] = None
     """EB, e.g. '2e-12 dyn*cm'."""
     marker_spacing: Number(gt=0) = 0.5
-    """Marker spacing in units of h; above 0.5 cells may leak (seed), and a warning says so."""
+    """Marker spacing in units of h; above 0.5 cells may leak (Crowl & Fogelson 2010), and a warning says so."""
 
 
 @_scene_dataclass
@@ -257,7 +257,7 @@ class Packing:
     Random sequential addition: each new cell gets a uniform random centre and orientation and is
     kept when it stays ``gap`` away from the walls and from every cell placed before; the draws
     come from the run's generator (``Scene.seed``), so a scene and a seed give one packing. Red
-    cells take the seed's Table I moduli and 8 um outline, platelets Table II and a circle.
+    cells take Crowl & Fogelson's Table I moduli and 8 um outline, platelets Table II and a circle.
     """
 
     hematocrit: Number(ge=0, lt=0.6) = 0.0

@@ -15,7 +15,7 @@ with lambda = |X_nxt - X_k| / L0, W' = T the 1D tension law:
                                             W = G (l^3/3 - l + 2/3) + K (l^7/7 - l^3/3 + 4/21)
     Hooke  (Crowl & Fogelson 2010, sec. 3.2) T = S (l^2 - 1),  W = S (l^3/3 - l + 2/3)
 and theta the signed turning angle at a vertex (theta / ell the discrete curvature kappa), so the
-bending term is the discrete form of 1/2 EB (kappa - kappa0)^2 (seed eq. 13 and 16; its
+bending term is the discrete form of 1/2 EB (kappa - kappa0)^2 (Crowl & Fogelson 2010, eq. 13 and 16; its
 continuum force d/dq (T t + b n) is what these forces approximate).
 x is periodic with period ``Lx``: edge vectors use the minimum image.
 """
@@ -26,7 +26,7 @@ import numpy as np
 
 
 # no zero-division checks (they stop vectorising); fused multiply-add and x / y as x * (1 / y)
-# allowed (measured 161 -> 138 us on the seed's 40 % scene; forces change by round-off only,
+# allowed (measured 161 -> 138 us on Crowl & Fogelson's 40 % scene; forces change by round-off only,
 # 1e-15 of the largest), never 'nnan' / 'ninf' (non-finite markers must stay visible)
 _JIT = dict(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
 
@@ -71,7 +71,7 @@ def _atan2(y, x):
 @nb.njit(inline="always", **_JIT)
 def _edge_terms(xa, ya, xb, yb, iL02, law, c1, c2, Lx, iLx):
     """Edge a -> b (minimum image in x): (dx, dy, 1/|d|^2, T(lambda)/|d|), T the tension law
-    (Skalak, seed eq. 12, when law == 0; Hooke, section 3.2, is the same formula with K = 0);
+    (Skalak, Crowl & Fogelson 2010, eq. 12, when law == 0; Hooke, section 3.2, is the same formula with K = 0);
     iL02 = 1 / L0^2, iLx = 1 / Lx (one division per edge)."""
     dx = xb - xa
     dx -= Lx * math.floor(dx * iLx + 0.5)

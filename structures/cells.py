@@ -1,4 +1,4 @@
-"""Cells from a scene: defaults from the seed's tables, and the checks made before a run."""
+"""Cells from a scene: defaults from Crowl & Fogelson's tables, and the checks made before a run."""
 from __future__ import annotations
 
 import math

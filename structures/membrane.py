@@ -3,7 +3,7 @@
 Mechanics: Crowl & Fogelson 2010, section 3 -- the isotropic Skalak tension law (eq. 12) for red
 cells, the Hookean law T = S (lambda^2 - 1) for platelets (section 3.2), and a bending energy
 1/2 EB (kappa - kappa0)^2 toward the rest shape's curvature (eq. 13-16). The discrete energy and
-its exact gradient are in :mod:`structures._kernels`. Default moduli: the seed's Tables I and II.
+its exact gradient are in :mod:`structures._kernels`. Default moduli: Crowl & Fogelson's Tables I and II.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from .shapes import place, rest_shape
 DYN_PER_CM = 1e-3     # N/m
 DYN_CM = 1e-7         # N m
 
-#: the seed's Table I (red blood cell, Skalak) and Table II (platelet, Hooke)
+#: Crowl & Fogelson's Table I (red blood cell, Skalak) and Table II (platelet, Hooke)
 RBC_DEFAULTS = dict(tension_law="skalak", shear_modulus=6e-3 * DYN_PER_CM,
                     area_modulus=5e2 * DYN_PER_CM, bending_modulus=2e-12 * DYN_CM)
 PLATELET_DEFAULTS = dict(tension_law="hookean", stiffness=1e-1 * DYN_PER_CM,
@@ -64,7 +64,7 @@ def _turning_angles(X: np.ndarray) -> np.ndarray:
 class MembraneSet(Structure):
     """All closed membranes of a scene as one structure (one force kernel call per step).
 
-    The rest curvature comes from the cell's *reference* shape; for the seed's red cells that is
+    The rest curvature comes from the cell's *reference* shape; for Crowl & Fogelson's red cells that is
     the biconcave outline (eq. 14-15), so a cell released as an ellipse relaxes toward it. The
     initial marker positions are the reference shape placed at the cell's center and angle,
     unless ``initial`` shapes are given (e.g. an ellipse relaxing to a circle).

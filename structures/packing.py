@@ -8,7 +8,7 @@ other. The accepted cells are returned as scene ``Cell`` entries, so the usual c
 ``structures.cells.build_cells`` (overlap, walls, self-intersection) run on them too.
 
 The 2D hematocrit is the red cells' area fraction of the domain: n_rbc = round(Hct Lx W / A_rbc)
-with A_rbc the area of the rest outline (about 14.3 um^2 for the seed's 8 um cell, eq. 14-15).
+with A_rbc the area of the rest outline (about 14.3 um^2 for Crowl & Fogelson's 8 um cell, eq. 14-15).
 """
 from __future__ import annotations
 

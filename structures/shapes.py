@@ -3,7 +3,7 @@
 * biconcave red blood cell outline, Crowl & Fogelson 2010 eq. 14-15 (after Sui et al.):
       x = a sin t,   y = (a/2) (0.207 + 2.003 sin^2 t - 1.123 sin^4 t) cos t,
   with a = D/2 so the diameter is D (8 um: area 14.26 um^2, perimeter 19.72 um);
-* circle (platelet; the seed's beads are 2.38 um, default 2 um);
+* circle (platelet; Crowl & Fogelson's beads are 2.38 um, default 2 um);
 * ellipse (tests).
 
 Markers are placed at equal arc length along the dense parametric curve.
@@ -42,7 +42,7 @@ def perimeter(X: np.ndarray) -> float:
 
 
 def biconcave_curve(diameter: float, m: int = 20000):
-    """Dense points of the seed's eq. 14-15 outline with diameter ``diameter`` [m]."""
+    """Dense points of Crowl & Fogelson's eq. 14-15 outline with diameter ``diameter`` [m]."""
     a = 0.5 * diameter
     t = np.linspace(0.0, 2 * np.pi, m, endpoint=False)
     s = np.sin(t)

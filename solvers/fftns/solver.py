@@ -12,7 +12,7 @@ second order in space and time:
       u^{n+1/2} = A [u^n + dt/2 P(f/rho - S(u^n))]                 (backward Euler half step)
       u^{n+1}   = B u^n + dt A P(f/rho - S(u^{n+1/2}))             (Crank-Nicolson full step)
   with A = 1 / (1 - dt nu L / 2), B = (1 + dt nu L / 2) A. Without advection (``advection =
-  false``, Stokes flow for Re << 1 such as the seed's whole-blood scene) only the second line is
+  false``, Stokes flow for Re << 1 such as Crowl & Fogelson's whole-blood scene) only the second line is
   used, with S = 0: one forward and one inverse FFT per step.
 
 Walls, when the scene has them, are rows of tethered IB markers (built by the framework from

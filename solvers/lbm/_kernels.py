@@ -3,21 +3,22 @@
 Method
 ------
 D2Q9 BGK / TRT lattice Boltzmann with Guo forcing, lattice units (dx = dt = 1, cs^2 = 1/3):
-Crowl & Fogelson 2010 ("the seed"), eq. 1-6 (D2Q9 BGK, equilibrium eq. 2) and eq. 11 (Guo
-et al. 2002, Phys. Rev. E 65, 046308, forcing); halfway bounce-back walls (seed section 2.4,
+Crowl & Fogelson 2010, eq. 1-6 (D2Q9 BGK, equilibrium eq. 2) and eq. 11 (Guo
+et al. 2002, Phys. Rev. E 65, 046308, forcing); halfway bounce-back walls (Crowl & Fogelson 2010, section 2.4,
 walls at y = 0 and y = ny, nodes at y = j + 1/2), with the moving-wall term of Ladd (1994):
 a population i reflected into the fluid gets + 6 w_i rho_w (e_i . u_wall), rho_w = 1.
 
-Velocities, seed ordering: 0 rest; 1 E(1,0), 2 NE(1,1), 3 N(0,1), 4 NW(-1,1), 5 W(-1,0),
-6 SW(-1,-1), 7 S(0,-1), 8 SE(1,-1); opposite(i) = ((i + 3) % 8) + 1 for i >= 1.
+Velocities, in the order of Crowl & Fogelson 2010, Fig. 2: 0 rest; 1 E(1,0), 2 NE(1,1),
+3 N(0,1), 4 NW(-1,1), 5 W(-1,0), 6 SW(-1,-1), 7 S(0,-1), 8 SE(1,-1); opposite(i) =
+((i + 3) % 8) + 1 for i >= 1.
 
 Moments and collision (one time step at a node, F = force density):
     rho = sum_i f_i,   v = (sum_i e_i f_i + F / 2) / rho
-    feq_i = w_i rho (1 + 3 e_i.v + 9/2 (e_i.v)^2 - 3/2 v.v)                       (seed eq. 2)
+    feq_i = w_i rho (1 + 3 e_i.v + 9/2 (e_i.v)^2 - 3/2 v.v)                       (Crowl & Fogelson 2010, eq. 2)
     S_i   = w_i [3 e_i.F + 9 (e_i.v)(e_i.F) - 3 v.F]                              (Guo, eq. 11)
     f*_i  = f_i - w+ (f_i^+ - feq_i^+) - w- (f_i^- - feq_i^-)
                 + (1 - w+/2) S_i^+ + (1 - w-/2) S_i^-                             (TRT)
-with g^{+-}_i = (g_i +- g_opp(i)) / 2. With w- == w+ this is algebraically BGK (seed eq. 11).
+with g^{+-}_i = (g_i +- g_opp(i)) / 2. With w- == w+ this is algebraically BGK (Crowl & Fogelson 2010, eq. 11).
 
 Storage: the in-place AA pattern (Bailey, Myre, Walsh, Lilja & Bauer 2009, "Accelerating lattice
 Boltzmann fluid flow simulations using graphics processors", ICPP 2009). One array f of shape
@@ -89,7 +90,7 @@ import numpy as np
 import numba as nb
 from numba import prange
 
-# --- lattice constants (seed eq. 2 and Fig. 2) --------------------------------------------------
+# --- lattice constants (Crowl & Fogelson 2010, eq. 2 and Fig. 2) --------------------------------------------------
 E = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]],
              dtype=np.int64)
 EX = E[:, 0].copy()

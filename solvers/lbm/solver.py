@@ -26,7 +26,7 @@ from . import _kernels
 from .options import LBMOptions
 
 #: largest stable dt of explicit IB with membranes = c mu h / E, c per IB scheme, measured by
-#: ``ibframe validate stiff-membrane --solver lbm`` (seed RBC, h = 1/7 um, 1100 1/s)
+#: ``ibframe validate stiff-membrane --solver lbm`` (Crowl & Fogelson's RBC, h = 1/7 um, 1100 1/s)
 MEMBRANE_DT_COEFFICIENT = {"explicit": 36.4, "midpoint": 44.2}
 
 
@@ -125,7 +125,7 @@ class LBMSolver(FluidSolver):
 
     Velocity reported by :meth:`velocity` after a step from t^n to t^{n+1}: the Guo velocity
     v^n = (sum_i e_i f_i + F^n dt / 2) / rho computed from the populations at t^n and the force of
-    that step -- the velocity that enters the equilibrium (seed eq. 11) and that the fused kernel
+    that step -- the velocity that enters the equilibrium (Crowl & Fogelson 2010, eq. 11) and that the fused kernel
     computes for free. Its time is t^n (:attr:`velocity_time`). :meth:`fields` instead gives
     density and velocity at the current time t^{n+1} (Guo-corrected with the last force).
 
