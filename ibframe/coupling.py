@@ -6,9 +6,10 @@ registered kernel):
     f(x_ij)  = sum_k F_k  delta_h(x_ij - X_k)               (spread;   F_k [N/m], f [N/m^3])
     U_k      = sum_ij u(x_ij) delta_h(x_ij - X_k) h^2        (interpolate)
 
-on the grid the fluid solver exposes for IB work (for the LBM: the lattice plus two ghost rows
-beyond each wall). The two operators are adjoint: sum_ij f.u h^2 = sum_k F_k.U_k.
-The numba kernels live in :mod:`ibframe._kernels`; this class checks inputs and owns buffers.
+on the grid the fluid solver exposes for IB work (for a wall-bounded solver: its nodes plus the
+kernel's :attr:`~ibframe.delta.DeltaKernel.wall_rows` rows beyond each wall). The two operators
+are adjoint: sum_ij f.u h^2 = sum_k F_k.U_k. The numba kernels live in :mod:`ibframe._kernels`;
+this class checks inputs, owns the buffers and holds the stencil compiled for its kernel.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ class Stencil:
     """The delta stencils of one set of marker positions (weights, first indices), from
     :meth:`IBCoupling.stencil`; reused by every spread and interpolation at those positions (the
     seed's scheme spreads and interpolates at the same X^n). Arrays as in
-    :func:`ibframe._kernels.stencil`: W (2 support, N), I (2, N)."""
+    :func:`ibframe._kernels.stencil_kernel`: W (2 support, N) weights, I (2, N) first indices."""
 
     __slots__ = ("W", "I", "n")
 
@@ -49,6 +50,7 @@ class IBCoupling:
         self.delta = get_delta(delta) if isinstance(delta, str) else delta
         self.dtype = np.dtype(dtype)
         self._force = grid.zeros(2, self.dtype)
+        self._stencil = _kernels.stencil_kernel(self.delta)
         self._stencils: dict = {}
 
     def stencil(self, X: np.ndarray, slot: int = 0) -> Stencil:
@@ -63,8 +65,7 @@ class IBCoupling:
         if st is None or st.n != X.shape[0]:
             st = self._stencils[slot] = Stencil(X.shape[0], self.delta.support)
         g = self.grid
-        bad = _kernels.stencil(X, g.h, g.x0, g.y0, self.delta.kid, self.delta.support,
-                               g.periodic_y, g.nx, g.ny, st.W, st.I)
+        bad = self._stencil(X, g.h, g.x0, g.y0, g.periodic_y, g.nx, g.ny, st.W, st.I)
         if bad >= 0:
             self._raise_bad_marker(X, bad)
         return st

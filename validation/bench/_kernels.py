@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ibframe._kernels import _axpy4x4, _dot4x4, _zero_rows
+from ibframe._kernels import zero_rows
+from ibframe._vec4 import axpy4x4, dot4x4
 
 __all__ = ["probe_scatter4", "probe_gather4", "probe_clear", "fast_offsets"]
 
@@ -35,7 +36,7 @@ def probe_scatter4(P, F, out, nparts):
         for k in range(t * n // nparts, (t + 1) * n // nparts):
             p = P[k]
             if p >= 0:
-                _axpy4x4(out, p, p + ny * nx, nx, F[k, 0], F[k, 1], 0.25, 0.25, 0.25, 0.25,
+                axpy4x4(out, p, p + ny * nx, nx, F[k, 0], F[k, 1], 0.25, 0.25, 0.25, 0.25,
                          0.25, 0.25, 0.25, 0.25)
 
 
@@ -49,8 +50,8 @@ def probe_gather4(P, u, out):
     for k in prange(P.shape[0]):
         p = P[k]
         if p >= 0:
-            out[k, 0] = _dot4x4(u, p, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25)
-            out[k, 1] = _dot4x4(u, p + ny * nx, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25,
+            out[k, 0] = dot4x4(u, p, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25)
+            out[k, 1] = dot4x4(u, p + ny * nx, nx, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25,
                                 0.25)
         else:
             out[k, 0] = 0.0
@@ -61,13 +62,13 @@ def probe_gather4(P, u, out):
 def probe_clear(out):
     """out[...] = 0 in parallel over rows (the clearing the spread fuses into its row parts)."""
     for j in prange(out.shape[1]):
-        _zero_rows(out, j, j + 1)
+        zero_rows(out, j, j + 1)
 
 
 def fast_offsets(I: np.ndarray, support: int, nx: int, ny: int) -> np.ndarray:
     """(N,) flat node offset first row * nx + first column of each 4 x 4 stencil that lies inside
     the (ny, nx) grid without wrapping (the fast path of the kernels), -1 for the others
-    (I from :func:`stencil`)."""
+    (I from the stencil, :func:`ibframe._kernels.stencil_kernel`)."""
     i0, j0 = I[0], I[1]
     ok = (support == 4) & (i0 >= 0) & (i0 + support <= nx) & (j0 + support <= ny)
     return np.where(ok, j0 * nx + i0, -1).astype(np.int64)
