@@ -62,114 +62,120 @@ def _cmd_run(args) -> int:
     return 0
 
 
-def _cmd_validate(args) -> int:
-    from .validation_cases import CASES, write_case
+def _flag_values(tokens, where: str) -> dict:
+    """``--name value`` / ``--name=value`` pairs -> {name: value}, '-' in a name read as '_';
+    ``-h`` / ``--help`` -> {'help': True}. Errors are one line starting with ``where``."""
+    out = {}
+    i = 0
+    while i < len(tokens):
+        tok = tokens[i]
+        if tok in ("-h", "--help"):
+            out["help"] = True
+            i += 1
+            continue
+        if not tok.startswith("--") or len(tok) == 2:
+            raise IbframeError(f"{where}: unexpected argument {tok!r} (options are written "
+                               f"--name value)")
+        name, eq, value = tok[2:].partition("=")
+        i += 1
+        if not eq:
+            if i >= len(tokens) or tokens[i].startswith("--"):
+                raise IbframeError(f"{where}: --{name} needs a value")
+            value = tokens[i]
+            i += 1
+        key = name.replace("-", "_")
+        if key in out:
+            raise IbframeError(f"{where}: --{name} is given twice")
+        out[key] = value
+    return out
 
-    if args.case not in CASES:
-        raise IbframeError(f"validate: unknown case {args.case!r} (available: {', '.join(CASES)})")
-    kw = {"solver": args.solver}
-    if args.resolutions:
-        kw["resolutions"] = tuple(int(r) for r in args.resolutions.split(","))
-    if args.tau is not None:
-        kw["tau"] = args.tau
-    if args.collision:
-        kw["collision"] = args.collision
-    if args.time is not None:
-        kw["t_end_diff"] = args.time
-    if args.precision:
-        kw["precision"] = args.precision
-    if args.t_end is not None:
-        if not args.t_end > 0:
-            raise IbframeError(f"validate: --t-end must be > 0 s, got {args.t_end}")
-        kw["t_end"] = args.t_end
-    if args.marker_spacing is not None:
-        if not 0 < args.marker_spacing <= 4:
-            raise IbframeError(f"validate: --marker-spacing must be in (0, 4] (units of h), "
-                               f"got {args.marker_spacing}")
-        kw["marker_spacing"] = args.marker_spacing
-    res = CASES[args.case](**kw)
-    json_path = Path(args.json or f"results/validate_{args.case}_{args.solver}.json")
-    if args.case in ("platelet-shear", "stiff-membrane"):
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(res, indent=1, default=float))
-    if args.case == "platelet-shear":
-        for r in res["results"]:
-            print(f"  {r['shear_rate_1_s']:g} 1/s: largest deviation from a circle "
-                  f"{100 * r['max_radial_deviation']:.3f} % (axis ratio - 1: "
-                  f"{100 * r['max_axis_ratio_minus_1']:.3f} %; at the end {100 * r['final_radial_deviation']:.3f} %; "
-                  f"Ca = mu gamma R / S = {r['capillary_number']:.3g}), "
-                  + ("below" if r["below_1_percent"] else "ABOVE") + " the seed's 1 %")
-        print(f"wrote {json_path}")
+
+def _lookup_app(group: str, name, command: str, what: str):
+    """The case / benchmark ``name`` of registry group ``group``, or a one-line error."""
+    from .registry import available, lookup
+
+    names = available(group)
+    if name is None:
+        raise IbframeError(f"{command}: name a {what} (available: {', '.join(names)}; "
+                           f"ibframe {command} --list describes them)")
+    if name not in names:
+        raise IbframeError(f"{command}: unknown {what} {name!r} (available: {', '.join(names)})")
+    return lookup(group, name)
+
+
+def _print_list(group: str) -> int:
+    from .registry import available, lookup
+
+    for name in available(group):
+        print(f"  {name:20s} {lookup(group, name).description}")
+    return 0
+
+
+def _app_options(app, values: dict, where: str):
+    try:
+        return app.parse(values)
+    except IbframeError as exc:
+        raise IbframeError(f"{where}: {exc}") from None
+
+
+def _write_json(result: dict, path: Path) -> str:
+    text = json.dumps(result, indent=1, default=float)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return text
+
+
+def _cmd_validate(args) -> int:
+    """Run a registered validation case: its options from the remaining ``--name value``
+    arguments, its summary printed, its JSON and figures written."""
+    from .registry import CASES
+
+    if args.list:
+        return _print_list(CASES)
+    case = _lookup_app(CASES, args.case, "validate", "case")
+    where = f"validate {args.case}"
+    values = _flag_values(args.options, where)
+    if values.pop("help", False):
+        print(f"usage: ibframe validate {args.case} [--json PATH] [--png PATH] [--OPTION VALUE ...]"
+              f"\n{case.description}\noptions of this case:")
+        print("\n".join(case.usage()))
         return 0
-    if args.case == "stiff-membrane":
-        for r in res["results"]:
-            print(f"  {args.solver}, scheme {r['scheme']}: largest stable dt {r['dt_max_s']:.3g} s "
-                  f"= {r['c']:.3g} mu h / E; the seed's dt = 2e-8 s is "
-                  + ("stable" if r["seed_dt_stable"] else
-                     f"{r['seed_dt_over_limit']:.3g}x over the limit"))
-        print(f"wrote {json_path}")
-        return 0
-    if args.case == "tether-stability":
-        from .validation_cases import write_tether
-        jp, pp = write_tether(res, json_path, args.png)
-        for r in res["stability"]:
-            print(f"  {r['n']} rows, kappa = {r['stiffness_N_m3']:.3g} N/m^3: largest stable dt "
-                  f"= {r['dt_max_s']:.3g} s = {r['coefficient']:.3f} sqrt(rho h / kappa)")
-        for r in res["slip"]:
-            print(f"  kappa = {r['stiffness_N_m3']:.3g} N/m^3: profile error {r['profile_error']:.3e}, "
-                  f"wall displacement {r['max_displacement_m']:.3e} m, slip velocity "
-                  f"{r['max_slip_velocity_m_s']:.3e} m/s")
-        print(f"wrote {jp}\nwrote {pp}")
-        return 0
-    jp, pp = write_case(res, json_path, args.png)
-    if args.case == "ellipse-relaxation":
-        for scheme, r in res["schemes"].items():
-            for h, e, d, q in zip(r["h"], r["radius_error"], r["area_drift_per_s"],
-                                  r["final_axis_ratio"]):
-                print(f"  {scheme:8s} h = {h:.4g} m: final radius vs equal-area circle {e:.3e}, "
-                      f"area drift {d:.3e} /s, final axis ratio {q:.4f}")
-            print(f"  {scheme}: observed order of the radius error {r['observed_order']:.3f}")
-        print(f"wrote {jp}\nwrote {pp}")
-        return 0
-    for h, e in zip(res["h"], res["errors"]):
-        print(f"  h = {h:.4g} m   relative L2 error = {e:.3e}")
-    print(f"{args.case} ({args.solver}): observed order {res['observed_order']:.3f} "
-          f"(pairwise {', '.join(f'{o:.3f}' for o in res['pairwise_orders'])})")
-    if "nu_relative_error" in res:
-        print("  effective viscosity from the energy decay, relative error: "
-              + ", ".join(f"{e:.2e}" for e in res["nu_relative_error"]))
-    if "temporal_errors" in res:
-        print(f"  temporal order {res['temporal_order']:.3f} (dt = "
-              + ", ".join(f"{d:.3g}" for d in res["temporal_dt"]) + " s; errors "
-              + ", ".join(f"{e:.2e}" for e in res["temporal_errors"]) + ")")
-    for k, v in res.get("extra_reports", {}).items():
-        print(f"  {k}: {v}")
-    if res.get("at_roundoff"):
-        print("  all errors are at round-off level: the scheme is exact for this flow, so the "
-              "'order' above is noise")
-    print(f"wrote {jp}\nwrote {pp}")
+    json_arg, png_arg = values.pop("json", None), values.pop("png", None)
+    opts = _app_options(case, values, where)
+    res = case.run(opts)
+    for line in case.summary(res):
+        print(line)
+    solver = res.get("solver")
+    json_path = Path(json_arg or f"results/validate_{args.case}"
+                     + (f"_{solver}" if solver else "") + ".json")
+    _write_json(res, json_path)
+    print(f"wrote {json_path}")
+    for p in case.figure(res, Path(png_arg) if png_arg else json_path.with_suffix(".png")):
+        print(f"wrote {p}")
     return 0
 
 
 def _cmd_bench(args) -> int:
-    from .registry import get_solver
+    """Run a registered benchmark: its options from the remaining ``--name value`` arguments;
+    the result printed as JSON (and written with ``--json PATH``)."""
+    from .registry import BENCHMARKS
 
-    if args.solver == "coupled":
-        from .bench_coupled import bench_coupled
-        res = bench_coupled(solver=args.fluid, threads=args.threads, steps=args.steps)
-    else:
-        cls = get_solver(args.solver)
-        bench = getattr(cls, "benchmark", None)
-        if bench is None:
-            raise IbframeError(f"bench: solver {args.solver!r} has no benchmark")
-        res = bench(size=args.size, precision=args.precision, threads=args.threads,
-                    steps=args.steps)
-    text = json.dumps(res, indent=1, default=float)
-    print(text)
-    if args.json:
-        p = Path(args.json)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text)
+    if args.list:
+        return _print_list(BENCHMARKS)
+    bench = _lookup_app(BENCHMARKS, args.name, "bench", "benchmark")
+    where = f"bench {args.name}"
+    values = _flag_values(args.options, where)
+    if values.pop("help", False):
+        print(f"usage: ibframe bench {args.name} [--json PATH] [--OPTION VALUE ...]"
+              f"\n{bench.description}\noptions of this benchmark:")
+        print("\n".join(bench.usage()))
+        return 0
+    json_arg = values.pop("json", None)
+    res = bench.run(_app_options(bench, values, where))
+    print(json.dumps(res, indent=1, default=float))
+    if json_arg:
+        p = Path(json_arg)
+        _write_json(res, p)
         print(f"wrote {p}")
     return 0
 
@@ -200,21 +206,15 @@ def make_parser() -> argparse.ArgumentParser:
                    help="continue from a checkpoint (the output file is appended to)")
     r.set_defaults(func=_cmd_run)
 
-    v = sub.add_parser("validate", help="run a validation case at several resolutions")
-    v.add_argument("case", help="poiseuille | couette | taylor-green | tether-stability | "
-                   "stiff-membrane | ellipse-relaxation | platelet-shear")
-    v.add_argument("--solver", default="lbm")
-    v.add_argument("--json", help="where to write the metrics JSON")
-    v.add_argument("--png", help="where to write the error-vs-h PNG (default: beside the JSON)")
-    v.add_argument("--resolutions", help="comma-separated rows across the channel, e.g. 16,32,64")
-    v.add_argument("--tau", type=float, help="LBM relaxation time kept fixed (sets dt)")
-    v.add_argument("--collision", choices=["bgk", "trt"])
-    v.add_argument("--time", type=float, help="end time in units of W^2/nu")
-    v.add_argument("--precision", choices=["float64", "float32"])
-    v.add_argument("--t-end", type=float, help="end time [s] of ellipse-relaxation "
-                   "(default 3e-3)")
-    v.add_argument("--marker-spacing", type=float, help="membrane marker spacing in units of h "
-                   "for ellipse-relaxation (default 0.5, the seed's rule)")
+    v = sub.add_parser(
+        "validate", help="run a validation case (ibframe validate --list)",
+        description="Run a validation case. After the case's name: --json PATH (default "
+        "results/validate_CASE_SOLVER.json), --png PATH (default: beside the JSON) and the "
+        "case's own options as --name value (ibframe validate CASE --help lists them).")
+    v.add_argument("case", nargs="?", help="the case (ibframe validate --list)")
+    v.add_argument("--list", action="store_true", help="list the cases, one line each")
+    v.add_argument("options", nargs=argparse.REMAINDER,
+                   help="--json PATH, --png PATH and the case's options (--name value)")
     v.set_defaults(func=_cmd_validate)
 
     pl = sub.add_parser("plot", help="draw a run: flow and cell outlines, optionally a GIF")
@@ -225,15 +225,16 @@ def make_parser() -> argparse.ArgumentParser:
     pl.add_argument("--output", help="folder for the figures (default: beside the HDF5 file)")
     pl.set_defaults(func=_cmd_plot)
 
-    b = sub.add_parser("bench", help="benchmark a solver")
-    b.add_argument("solver", help="solver name (lbm, fftns) or 'coupled' (the seed's whole-blood "
-                   "step with 140 RBCs)")
-    b.add_argument("--fluid", default="lbm", help="with 'coupled': the fluid solver")
-    b.add_argument("--size", type=int, default=1024, help="grid size N (N x N)")
-    b.add_argument("--precision", default="float64", choices=["float64", "float32"])
-    b.add_argument("--threads", type=int, default=0, help="threads (0: all cores)")
-    b.add_argument("--steps", type=int, help="time steps to time (default: about 2 s of work)")
-    b.add_argument("--json", help="where to write the result JSON")
+    b = sub.add_parser(
+        "bench", help="run a benchmark (ibframe bench --list)",
+        description="Run a benchmark and print its result as JSON. After the benchmark's name: "
+        "--json PATH (also write it there) and the benchmark's own options as --name value "
+        "(ibframe bench NAME --help lists them).")
+    b.add_argument("name", nargs="?", help="the benchmark, e.g. lbm, fftns, coupled "
+                   "(ibframe bench --list)")
+    b.add_argument("--list", action="store_true", help="list the benchmarks, one line each")
+    b.add_argument("options", nargs=argparse.REMAINDER,
+                   help="--json PATH and the benchmark's options (--name value)")
     b.set_defaults(func=_cmd_bench)
     return p
 

@@ -66,3 +66,65 @@ def get_structure(name: str):
                            f"{', '.join(sorted(set(_STRUCTURES) | set(eps)))})")
         _STRUCTURES[name] = eps[name].load()
     return _STRUCTURES[name]
+
+
+# ---------------------------------------------------------------------------------------------
+# Applications: validation cases and benchmarks, looked up by group and name
+# ---------------------------------------------------------------------------------------------
+
+from .errors import IbframeError  # noqa: E402
+
+#: entry-point group of the validation cases (``ibframe validate CASE``)
+CASES = "ibframe.validation"
+#: entry-point group of the benchmarks (``ibframe bench NAME``)
+BENCHMARKS = "ibframe.benchmarks"
+
+_ENTRIES: dict[str, dict[str, object]] = {}
+
+
+class RegistryError(IbframeError, LookupError):
+    """No object of that name in the group (message: one line with the names available)."""
+
+
+def register(group: str, name: str, obj=None):
+    """Register ``obj`` under ``name`` in ``group`` (e.g. :data:`CASES`); usable as a decorator.
+
+    An explicit registration takes precedence over an entry point of the same name.
+
+    What the CLI uses of an object in :data:`CASES` or :data:`BENCHMARKS` (built with
+    ``validation.base.Case`` / ``Benchmark``): ``name``; ``description`` (one line);
+    ``parse(values: dict[str, str]) -> options`` (flag name without dashes, '_' for '-' ->
+    the value as typed; raises an IbframeError that names the flag); ``usage() -> list[str]``
+    (one line per option); ``run(options) -> dict`` (JSON-ready); and for a case also
+    ``summary(result) -> list[str]`` and ``figure(result, png_path) -> list[Path]``.
+    """
+
+    def deco(o):
+        _ENTRIES.setdefault(group, {})[name] = o
+        return o
+
+    return deco(obj) if obj is not None else deco
+
+
+def unregister(group: str, name: str) -> None:
+    """Remove an explicit registration (entry points stay declared)."""
+    _ENTRIES.get(group, {}).pop(name, None)
+
+
+def available(group: str) -> list[str]:
+    """Names known in ``group``: registered explicitly or declared as entry points."""
+    return sorted(set(_ENTRIES.get(group, {})) | set(_entry_points(group)))
+
+
+def lookup(group: str, name: str):
+    """The object registered under ``name`` in ``group`` (loads its entry point on first use).
+
+    Raises RegistryError when there is none."""
+    reg = _ENTRIES.setdefault(group, {})
+    if name not in reg:
+        eps = _entry_points(group)
+        if name not in eps:
+            raise RegistryError(f"unknown name {name!r} in {group} (available: "
+                                f"{', '.join(available(group)) or 'none'})")
+        reg[name] = eps[name].load()
+    return reg[name]

@@ -1,4 +1,5 @@
-"""The core never imports concrete solvers or structures: the registry is the one bridge."""
+"""The core never imports concrete solvers, structures or the application layer (validation
+cases and benchmarks): the registry is the one bridge."""
 import ast
 from pathlib import Path
 
@@ -15,11 +16,25 @@ def _imports(path: Path):
             yield node.module
 
 
+def _core_files():
+    """Every Python file of the core, subpackages included."""
+    return sorted(p for p in CORE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
 def test_core_does_not_import_solvers_or_structures():
-    files = sorted(CORE.glob("*.py"))
+    files = _core_files()
     assert len(files) >= 10
-    bad = [(f.name, m) for f in files for m in _imports(f)
+    bad = [(str(f.relative_to(CORE)), m) for f in files for m in _imports(f)
            if m.split(".")[0] in ("solvers", "structures")]
+    assert bad == []
+
+
+def test_core_does_not_import_the_application_layer():
+    """``validation`` (cases, benchmarks, their plots) is found through entry points only."""
+    files = _core_files()
+    assert len(files) >= 10
+    bad = [(str(f.relative_to(CORE)), m) for f in files for m in _imports(f)
+           if m.split(".")[0] == "validation"]
     assert bad == []
 
 

@@ -1,11 +1,11 @@
 """``ibframe bench coupled``: the report's invariants (not its speed: that is the benchmark's)."""
 import math
 
-from ibframe.bench_coupled import IB_PHASES, PHASES, bench_coupled
+from validation.bench.coupled import IB_PHASES, PHASES, Options, run
 
 
 def test_bench_coupled_report_is_consistent():
-    r = bench_coupled(steps=2, blocks=1)
+    r = run(Options(steps=2, blocks=1))
     assert r["markers"] == 38780 and r["cells"] == 140 and r["grid"] == [700, 350]
     split = r["split_seconds"]
     assert set(split) == set(PHASES) and all(v > 0 for v in split.values())

@@ -111,16 +111,16 @@ def test_seed_dt_with_seed_rbc_warns_with_the_measured_limit():
     """The seed's RBC (K = 5e2 dyn/cm) at h = 1/7 um: explicit IB is stable only below
     c mu h / E (c = 36.4 for the LBM with the seed's scheme, measured by
     `ibframe validate stiff-membrane`); dt = 2e-8 s is 6.4x over, and the framework says so."""
-    from ibframe.validation_cases import _stiff_scene
+    from validation.cases.stiff_membrane import stiff_scene
     with pytest.warns(ibframe.errors.IbframeWarning, match=r"cells\[0\] \(rbc\).*by 6.4x"):
-        sim = ibframe.build(ibframe.load_scene(_stiff_scene("lbm", "seed", 2e-8, 10)))
+        sim = ibframe.build(ibframe.load_scene(stiff_scene("lbm", "seed", 2e-8, 10)))
     dt_max, i = sim.membrane_dt_limit()
     assert dt_max == pytest.approx(3.12e-9, rel=0.01) and i == 0
 
 
 @pytest.mark.parametrize("factor,stable", [(0.8, True), (1.5, False)])
 def test_stiff_rbc_stability_limit_lbm(factor, stable):
-    from ibframe.validation_cases import stiff_run_is_stable
+    from validation.cases.stiff_membrane import stiff_run_is_stable
     assert stiff_run_is_stable("lbm", "seed", factor * 3.12e-9, steps=2000) is stable
 
 
@@ -144,9 +144,9 @@ def test_plot_command_draws_snapshots_and_gif(tmp_path):
 def test_platelet_shear_both_solvers_agree():
     """Measured (ibframe validate platelet-shear): deviation from a circle 0.76 / 4.4 / 8.5 %
     (LBM) and 0.79 / 4.6 / 8.8 % (FFT) at 100 / 600 / 1200 1/s with the seed's Table II."""
-    from ibframe.validation_cases import run_platelet_shear
-    a = run_platelet_shear("lbm", shear_rates=(1200.0,))["results"][0]
-    b = run_platelet_shear("fftns", shear_rates=(1200.0,))["results"][0]
+    from validation.cases import platelet_shear as P
+    a = P.run(P.Options(solver="lbm", shear_rates=(1200.0,)))["results"][0]
+    b = P.run(P.Options(solver="fftns", shear_rates=(1200.0,)))["results"][0]
     assert a["max_radial_deviation"] == pytest.approx(b["max_radial_deviation"], rel=0.1)
     assert 0.05 < a["max_radial_deviation"] < 0.12
 

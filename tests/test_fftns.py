@@ -97,7 +97,7 @@ def test_stokes_option_drops_advection():
 def test_tether_stability_limit_is_as_measured(n):
     """dt_max = 3.26 sqrt(rho h / kappa) (ibframe validate tether-stability): stable at 0.9x,
     unstable at 1.1x."""
-    from ibframe.validation_cases import tether_run_is_stable
+    from validation.cases.tether_stability import tether_run_is_stable
     from solvers.fftns.solver import TETHER_DT_COEFF
     h, k = 50e-6 / n, 1e10
     lim = TETHER_DT_COEFF * math.sqrt(1000.0 * h / k)
@@ -106,11 +106,11 @@ def test_tether_stability_limit_is_as_measured(n):
 
 
 def test_walls_hold_with_the_expected_displacement():
-    from ibframe.validation_cases import _tether_scene
+    from validation.cases.tether_stability import tether_scene
     W, n = 50e-6, 16
     dt = 5e-7
     steps = int(2 * W * W / 1.2e-6 / dt)
-    sim = ibframe.build(_tether_scene(n, dt, steps, 1e9))
+    sim = ibframe.build(tether_scene(n, dt, steps, 1e9))
     sim.run(progress=False, output=False)
     reps = sim.structures.reports(sim.solver.t)
     tau_w = 1.2e-3 * 1100.0  # wall shear stress [Pa] held by kappa * displacement
@@ -120,9 +120,9 @@ def test_walls_hold_with_the_expected_displacement():
 
 
 def test_dt_above_tether_limit_warns():
-    from ibframe.validation_cases import _tether_scene
+    from validation.cases.tether_stability import tether_scene
     with pytest.warns(ibframe.errors.IbframeWarning, match="exceeds the estimated explicit-IB limit"):
-        sim = ibframe.build(_tether_scene(16, 5e-6, 10, 1e10))
+        sim = ibframe.build(tether_scene(16, 5e-6, 10, 1e10))
     assert len(sim.warnings) == 1
 
 

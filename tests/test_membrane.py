@@ -166,8 +166,8 @@ def test_ellipse_relaxation_case_conserves_area_and_relaxes():
     (incompressible fluid, to the IB leak and the LBM's compressibility) and the axis ratio of
     the prestretched membrane falls monotonically toward 1, for both schemes. (That it reaches 1
     is the validation run's job: 3 ms, README.)"""
-    from ibframe.validation_cases import run_ellipse_relaxation
-    res = run_ellipse_relaxation("lbm", resolutions=(20, 40), t_end=4e-4)
+    from validation.cases import ellipse_relaxation as E
+    res = E.run(E.Options(solver="lbm", resolutions=(20, 40), t_end=4e-4))
     for scheme, r in res["schemes"].items():
         for drift, hist, err in zip(r["area_drift_per_s"], r["axis_ratio_history"],
                                     r["radius_error"]):

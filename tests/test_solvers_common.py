@@ -6,7 +6,7 @@ import ibframe
 from ibframe.delta import DELTA_KERNELS
 from ibframe.scene import scene_to_dict
 from ibframe.structure import StructureSet
-from ibframe.validation_cases import run_channel_case
+from validation.cases import couette, poiseuille
 
 SOLVERS = ["lbm", "fftns"]
 
@@ -84,7 +84,8 @@ ORDER = {"lbm": (1.8, 2.3), "fftns": (0.8, 1.2)}
 @pytest.mark.parametrize("case", ["poiseuille", "couette"])
 def test_channel_flow_observed_order(solver, case):
     tau = 4.03 if case == "poiseuille" else 1.0
-    r = run_channel_case(case, solver=solver, resolutions=(8, 16, 32), tau=tau, collision="bgk")
+    m = {"poiseuille": poiseuille, "couette": couette}[case]
+    r = m.measure(m.Options(solver=solver, resolutions=(8, 16, 32), tau=tau, collision="bgk"))
     lo, hi = ORDER[solver]
     assert lo <= r.observed_order <= hi, (r.errors, r.pairwise_orders)
 

@@ -4,18 +4,22 @@ chart of the membrane coupling), for the seed's marker spacing h/2 and for spaci
 
     python validation/ellipse_lbm_vs_fftns.py [--out results/validation] [--from DIR]
 
-Runs ``ibframe.validation_cases.run_ellipse_relaxation`` (seed scheme, 20 / 40 / 80 points
-across, 3 ms; 4.5 min in all on the 2-core machine, nothing else running: the chart's wall times
-are only fair on a quiet machine) and writes one JSON per run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
+Runs the ``validation.cases.ellipse_relaxation`` case (the scene's default IB scheme, the seed's
+explicit step; 20 / 40 / 80 points across, 3 ms; 4.5 min in all on the 2-core machine, nothing
+else running: the chart's wall times are only fair on a quiet machine) and writes one JSON per
+run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
 ``ellipse_<solver>_<spacing>.json``).
 """
 import json
 from pathlib import Path
 
-from _script import parse
 from ibframe.plots import _plt
-from ibframe.validation_cases import run_ellipse_relaxation
+from ibframe.scene import IBOptions
+from validation._script import parse
+from validation.cases import ellipse_relaxation
 
+#: the scene's default IB time scheme (the seed's explicit step)
+SCHEME = IBOptions().scheme
 RUNS = [(s, m) for s in ("lbm", "fftns") for m in (0.5, 1.0)]
 
 
@@ -28,10 +32,11 @@ def main():
         if a.src:
             r = json.loads((Path(a.src) / name).read_text())
         else:
-            r = run_ellipse_relaxation(solver, schemes=("seed",), marker_spacing=spacing)
+            r = ellipse_relaxation.run(ellipse_relaxation.Options(
+                solver=solver, schemes=(SCHEME,), marker_spacing=spacing))
             (out / name).write_text(json.dumps(r, indent=1, default=float))
         data[(solver, spacing)] = r
-        s = r["schemes"]["seed"]
+        s = next(iter(r["schemes"].values()))   # the one scheme of the run
         print(f"{solver:6s} spacing {spacing:.1f} h: radius error "
               + " ".join(f"{e:.2e}" for e in s["radius_error"])
               + "  orders " + " ".join(f"{o:.2f}" for o in s["pairwise_orders"])
@@ -42,14 +47,14 @@ def main():
                                  "wall time of the run [s]")):
         fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
         for (solver, spacing), r in data.items():
-            s = r["schemes"]["seed"]
+            s = next(iter(r["schemes"].values()))
             x = [v * (1e6 if xkey == "h" else 1) for v in s[xkey]]
             ax.loglog(x, s["radius_error"], "o-" if solver == "lbm" else "s--",
                       label=f"{solver}, markers {spacing:g} h apart")
         ax.set_xlabel(xlabel)
         ax.xaxis.set_minor_formatter(plt.NullFormatter())
         ax.set_ylabel("final radius vs equal-area circle")
-        ax.set_title("ellipse relaxation, 3 ms (seed scheme)", fontsize=10)
+        ax.set_title(f"ellipse relaxation, 3 ms ({SCHEME} scheme)", fontsize=10)
         ax.grid(alpha=0.3, which="both")
         ax.legend(frameon=False, fontsize=8)
         fig.tight_layout()

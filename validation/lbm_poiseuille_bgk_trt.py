@@ -9,9 +9,9 @@ measures all four combinations at three resolutions and writes one JSON and one 
 import json
 import math
 
-from _script import parse
-from ibframe.plots import plot_convergence
-from ibframe.validation_cases import run_channel_case
+from validation._script import parse
+from validation.cases import poiseuille
+from validation.plots import plot_convergence
 
 SEED_TAU = 4.03
 MAGIC_TAU = 0.5 + math.sqrt(3.0 / 16.0)
@@ -22,7 +22,8 @@ def main():
     runs = {}
     for collision in ("bgk", "trt"):
         for tau in (SEED_TAU, MAGIC_TAU):
-            r = run_channel_case("poiseuille", resolutions=res, tau=tau, collision=collision)
+            r = poiseuille.measure(poiseuille.Options(resolutions=res, tau=tau,
+                                                      collision=collision))
             key = f"{collision}_tau{tau:.3f}"
             runs[key] = r.to_dict()
             print(f"{key:16s} errors " + " ".join(f"{e:.3e}" for e in r.errors)

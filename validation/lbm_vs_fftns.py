@@ -9,9 +9,11 @@ grid (diffusive scaling, dt = (tau - 1/2) h^2 / (3 nu) with tau = 1).
 """
 import json
 
-from _script import parse
 from ibframe.plots import _plt
-from ibframe.validation_cases import run_channel_case, run_taylor_green
+from validation._script import parse
+from validation.cases import couette, poiseuille, taylor_green
+
+CASES = {"poiseuille": poiseuille, "couette": couette}
 
 RUNS = [("lbm", "bgk"), ("lbm", "trt"), ("fftns", "bgk")]
 
@@ -20,16 +22,18 @@ def main():
     _, out, res = parse()
     data = {}
     for solver, coll in RUNS:  # warm-up: load the compiled kernels before anything is timed
-        run_channel_case("couette", solver=solver, resolutions=(8, 16), tau=1.0, collision=coll)
+        couette.run(couette.Options(solver=solver, resolutions=(8, 16), tau=1.0, collision=coll))
     for case in ("poiseuille", "couette"):
         for solver, coll in RUNS:
-            r = run_channel_case(case, solver=solver, resolutions=res, tau=1.0, collision=coll).to_dict()
+            m = CASES[case]
+            r = m.run(m.Options(solver=solver, resolutions=res, tau=1.0, collision=coll))
             label = f"{solver}" + (f" {coll}" if solver == "lbm" else "")
             data[f"{case}|{label}"] = r
             print(f"{case:10s} {label:9s} errors " + " ".join(f"{e:.2e}" for e in r["errors"])
                   + f"  order {r['observed_order']:.2f}  wall " + " ".join(f"{w:.2f}s" for w in r["wall_seconds"]))
     for solver in ("lbm", "fftns"):
-        r = run_taylor_green(solver, resolutions=res, tau=1.0, resolutions_only=True)
+        r = taylor_green.run(taylor_green.Options(solver=solver, resolutions=res, tau=1.0,
+                                                  resolutions_only=True))
         data[f"taylor-green|{solver}"] = r
         print(f"{'taylor-green':10s} {solver:9s} errors " + " ".join(f"{e:.2e}" for e in r["errors"])
               + f"  order {r['observed_order']:.2f}  wall " + " ".join(f"{w:.2f}s" for w in r["wall_seconds"]))

@@ -8,10 +8,23 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
+from ..base import Benchmark, Integer, Switch, options
 
 IB2D_SECONDS_PER_STEP = {256: 0.040, 512: 0.196}
 IB2D_MARKERS = {256: 512, 512: 1024}
+
+
+@options
+class Options:
+    size: Integer(ge=16) = 256
+    """Grid nodes N along each side of the periodic box (N x N), a product of primes <= 13.
+    Default 256."""
+    threads: Integer(ge=0) = 0
+    """Threads (FFTW and numba); 0 (the default): all of numba's threads."""
+    steps: Integer(ge=1, none=True) = None
+    """Coupled steps to time. Default: about 3 s of work."""
+    advection: Switch() = True
+    """Full Navier-Stokes (true, the default) or Stokes flow (false)."""
 
 
 def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
@@ -40,16 +53,19 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
                    "numba_threads": int(numba.get_num_threads())}
     assert sim.solver.ib_grid.ny == size and sim.solver.ib_grid.nx == size
     n_markers = sim.structures.n_markers
+    # TODO(model-callbacks)
     for _ in range(10):  # warm up (compilation, FFTW wisdom)
         sim.scheme.step(sim.solver, sim.coupling, sim.structures)
     if steps is None:
         t0 = time.perf_counter()
+        # TODO(model-callbacks)
         for _ in range(10):
             sim.scheme.step(sim.solver, sim.coupling, sim.structures)
         per = (time.perf_counter() - t0) / 10
         steps = max(20, int(3.0 / max(per, 1e-6)))
     # time the whole coupled step, then its parts on the same state
     t0 = time.perf_counter()
+    # TODO(model-callbacks)
     for _ in range(steps):
         sim.scheme.step(sim.solver, sim.coupling, sim.structures)
     total = (time.perf_counter() - t0) / steps
@@ -85,3 +101,12 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
         out["ib2d_markers"] = IB2D_MARKERS[size]
         out["speedup_vs_ib2d"] = IB2D_SECONDS_PER_STEP[size] / total
     return out
+
+
+def run(o: Options) -> dict:
+    """``ibframe bench fftns``: seconds per coupled step on a size x size box with walls."""
+    return bench_fftns(o.size, threads=o.threads, steps=o.steps, advection=o.advection)
+
+
+BENCHMARK = Benchmark("fftns", "seconds per coupled IB step of the FFT Navier-Stokes solver on "
+                      "an N x N box with two tethered walls", Options, run)

@@ -29,7 +29,8 @@ bandwidth drifts by 2x and more from minute to minute, so only same-call ratios 
 Fractions are mlups / roofline (best over rounds for both). A fraction above 1 is possible
 (the triad is not the fastest stream pattern the memory system supports; see the in-place one).
 
-Reproduce: ``python -c "from solvers.lbm.bench import bench_kernel; print(bench_kernel(1024))"``
+Reproduce: ``ibframe bench lbm --size 1024`` (or ``python -m validation.bench.lbm 1024``: both
+precisions).
 """
 import os
 import time
@@ -38,7 +39,24 @@ import numpy as np
 import numba as nb
 from numba import prange
 
-from . import _kernels as K
+from solvers.lbm import _kernels as K
+
+from ..base import Benchmark, Choice, Integer, Switch, options
+
+
+@options
+class Options:
+    size: Integer(ge=3) = 1024
+    """Lattice nodes N along each side (N x N). Default 1024."""
+    precision: Choice("float64", "float32") = "float64"
+    """Storage precision of the populations: float64 or float32. Default float64."""
+    threads: Integer(ge=0) = 0
+    """Threads; 0 (the default): all of numba's threads."""
+    steps: Integer(ge=1, none=True) = None
+    """Time steps per timed round. Default: about 0.35 s of work per round."""
+    with_force: Switch() = False
+    """Main mode reads a force field (true) or only the uniform body force (false, the
+    default)."""
 
 _ROUNDS = 5
 _ROUND_SECONDS = 0.35
@@ -201,6 +219,17 @@ def _bench(size, dtype, nthr, steps, with_force):
         "load_avg_1min_at_start": load,
         "threading_layer": nb.threading_layer(),
     }
+
+
+def run(o: Options) -> dict:
+    """``ibframe bench lbm``: MLUPS of the fused stream-collide kernel, size x size channel."""
+    n = o.threads or nb.config.NUMBA_NUM_THREADS
+    return bench_kernel(o.size, precision=o.precision, threads=n, steps=o.steps,
+                        with_force=o.with_force)
+
+
+BENCHMARK = Benchmark("lbm", "MLUPS of the fused AA lattice Boltzmann kernels on an N x N "
+                      "channel, with bandwidth rooflines", Options, run)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ scheme. Reported (seconds):
   statistic (median over blocks).
 * ``floor_seconds``: the bare memory traffic of spreading and interpolation at these markers'
   stencils, weights held at 1/4 (no weights loaded, no stencil, no forces, no race protection;
-  :func:`ibframe._kernels.probe_scatter4`), and the clearing of the force grid: what no
+  :func:`validation.bench._kernels.probe_scatter4`), and the clearing of the force grid: what no
   spreading / interpolation with this grid layout can undercut. ``floor_over_fluid_step`` compares
   it with the isolated fluid step.
 """
@@ -25,8 +25,22 @@ from collections import defaultdict
 
 import numpy as np
 
+from ..base import Benchmark, Integer, SolverName, options
+
 PHASES = ("stencil", "forces", "spread", "fluid", "interpolate", "advance")
 IB_PHASES = ("stencil", "forces", "spread", "interpolate", "advance")
+
+
+@options
+class Options:
+    fluid: SolverName() = "lbm"
+    """Fluid solver of the coupled step (a registered one: lbm, fftns). Default lbm."""
+    threads: Integer(ge=0) = 0
+    """Threads; 0 (the default): all cores."""
+    steps: Integer(ge=1, none=True) = None
+    """Steps per timed block. Default: about 0.5 s of work per block."""
+    blocks: Integer(ge=1) = 5
+    """Timed blocks; the report is the median over them. Default 5."""
 
 
 def bench_scene(solver: str = "lbm", threads: int = 0) -> dict:
@@ -78,10 +92,11 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
 
     import numba
 
+    from ibframe.errors import IbframeWarning
+    from ibframe.scene import load_scene
+    from ibframe.simulation import build
+
     from . import _kernels
-    from .errors import IbframeWarning
-    from .scene import load_scene
-    from .simulation import build
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)  # reported in the result instead
@@ -96,7 +111,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
         # same (the reset itself is not timed)
         st.X[...] = X0
         clock.start()
-        scheme.step(S, C, st)
+        scheme.step(S, C, st)   # TODO(model-callbacks): every timed loop below calls this
 
     scheme.timer = clock
     try:
@@ -159,3 +174,12 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             "floor_seconds": floor,
             "floor_over_fluid_step": sum(floor.values()) / iso["fluid"],
             "warnings": sim.warnings}
+
+
+def run(o: Options) -> dict:
+    """``ibframe bench coupled``: the coupled whole-blood step (module docstring)."""
+    return bench_coupled(solver=o.fluid, threads=o.threads, steps=o.steps, blocks=o.blocks)
+
+
+BENCHMARK = Benchmark("coupled", "one coupled IB step of the seed's 40 % whole blood (140 RBCs, "
+                      "350 x 700 lattice), phase by phase", Options, run)

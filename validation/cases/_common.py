@@ -1,0 +1,202 @@
+"""Helpers shared by the validation cases: the physical set-up of the channel cases, the observed
+order of convergence, the channel scene and its convergence study, the sheared-cell scene, and
+the convergence summary and figure.
+
+Resolutions are refined in diffusive scaling: dt = c h^2 / nu with c fixed, which for the LBM keeps
+tau = 1/2 + 3 c fixed (the option ``tau``), so the error of the whole scheme (space and time) is
+measured.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ibframe.flow import analytic_ux
+from ibframe.scene import load_scene
+from ibframe.simulation import build
+from solvers.fftns.solver import TETHER_DT_COEFF
+
+from ..plots import plot_convergence, plot_temporal_convergence
+
+# physical set-up shared by the channel cases (the seed's plasma in a 50 um channel)
+WIDTH_UM = 50.0
+VISCOSITY = "1.2 cP"
+DENSITY = "1 g/cm^3"
+NU = 1.2e-3 / 1000.0  # m^2/s
+
+#: the seed's grid spacing (h = 1/7 um) of the membrane cases
+SEED_H = 1e-6 / 7.0
+
+
+@dataclasses.dataclass
+class CaseResult:
+    case: str
+    solver: str
+    h: list
+    errors: list
+    observed_order: float
+    pairwise_orders: list
+    fit_order: float
+    resolutions: list
+    dt: list
+    steps: list
+    wall_seconds: list
+    parameters: dict
+    reports: list
+    at_roundoff: bool = False
+    """True when every error is below 1e-9: the scheme is exact for this flow and the observed
+    order is round-off noise, not a convergence rate."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def observed_orders(h, errors):
+    """Pairwise orders log(e_i/e_{i+1}) / log(h_i/h_{i+1}) and the least-squares slope."""
+    h = np.asarray(h, float)
+    e = np.asarray(errors, float)
+    pair = [float(math.log(e[i] / e[i + 1]) / math.log(h[i] / h[i + 1])) if e[i + 1] > 0 and e[i] > 0
+            else float("nan") for i in range(len(h) - 1)]
+    ok = e > 0
+    fit = float(np.polyfit(np.log(h[ok]), np.log(e[ok]), 1)[0]) if ok.sum() >= 2 else float("nan")
+    return pair, fit
+
+
+def channel_scene(case: str, n: int, solver: str, tau: float, collision: str, t_end_diff: float,
+                  nx: int, precision: str) -> dict:
+    """Scene dict of a 50 um channel with n rows: 'poiseuille' (wall shear rate 1100 1/s, from
+    rest) or 'couette' (top wall 5 mm/s); dt = (tau - 1/2) h^2 / (3 nu), t_end = t_end_diff W^2/nu."""
+    W = WIDTH_UM * 1e-6
+    h = W / n
+    dt = (tau - 0.5) * h * h / (3.0 * NU)
+    t_end = t_end_diff * W * W / NU
+    steps = max(1, int(round(t_end / dt)))
+    flow = {"poiseuille": {"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"},
+            "couette": {"drive": "couette", "bottom_wall_velocity": "0 m/s",
+                        "top_wall_velocity": "5 mm/s"}}[case]
+    return {
+        "name": f"{case}_n{n}",
+        "solver": solver,
+        "domain": {"length": f"{nx * h!r} m", "width": f"{W!r} m", "h": f"{h!r} m"},
+        "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
+        "flow": flow,
+        "time": {"dt": f"{dt!r} s", "duration": f"{steps * dt!r} s"},
+        "lbm": {"collision": collision, "precision": precision, "max_mach": 0.3},
+        "output": {"profile_plot": False},
+    }
+
+
+def channel_convergence(case: str, o, nx: int = 4, overrides=()) -> CaseResult:
+    """Run a channel case at the resolutions of the options ``o`` (fields solver, resolutions,
+    tau, collision, time, precision) and measure the error and its order.
+
+    nx : nodes along the periodic x direction (the flows are x-invariant).
+    """
+    solver, resolutions, tau, collision = o.solver, tuple(o.resolutions), o.tau, o.collision
+    t_end_diff, precision = o.time, o.precision
+    hs, errs, dts, steps, walls, reports = [], [], [], [], [], []
+    extra = {}
+    if solver == "fftns":
+        # one tether stiffness for all grids (it must not need re-tuning): a quarter of the
+        # largest stable one at the coarsest grid, dt_max = C sqrt(rho h / kappa)
+        n0 = min(resolutions)
+        raw0 = channel_scene(case, n0, solver, tau, collision, t_end_diff, nx, precision)
+        h0 = WIDTH_UM * 1e-6 / n0
+        dt0 = float(raw0["time"]["dt"].split()[0])
+        kappa = 0.25 * 1000.0 * h0 * (TETHER_DT_COEFF / dt0) ** 2
+        extra = {"fftns": {"tether_stiffness": f"{kappa!r} N/m^3"}}
+    for n in resolutions:
+        raw = channel_scene(case, n, solver, tau, collision, t_end_diff, nx, precision)
+        for k, v in extra.items():
+            raw.setdefault(k, {}).update(v)
+        scene = load_scene(raw, overrides=overrides)
+        sim = build(scene)
+        t0 = time.perf_counter()
+        res = sim.run(progress=False, output=False)
+        walls.append(time.perf_counter() - t0)
+        fld = sim.solver.fields()["velocity"]
+        g = sim.solver.ib_grid
+        y = g.y[g.interior]
+        exact = analytic_ux(scene, y, sim.solver.t)
+        diff2 = np.sum((fld[0] - exact[:, None]) ** 2) + np.sum(fld[1] ** 2)
+        err = math.sqrt(diff2 / (np.sum(exact ** 2) * fld.shape[2]))
+        hs.append(scene.domain.width / n)
+        errs.append(err)
+        dts.append(scene.time.dt)
+        steps.append(res.steps)
+        reports.append(res.report)
+    pair, fit = observed_orders(hs, errs)
+    return CaseResult(case=case, solver=solver, h=hs, errors=errs,
+                      observed_order=pair[-1] if pair else float("nan"), pairwise_orders=pair,
+                      fit_order=fit, resolutions=list(resolutions), dt=dts, steps=steps,
+                      wall_seconds=walls,
+                      parameters={"tau": tau, "collision": collision, "t_end_over_W2_nu": t_end_diff,
+                                  "tether_stiffness_N_m3": (float(extra["fftns"]["tether_stiffness"].split()[0])
+                                                            if extra else None),
+                                  "width_m": WIDTH_UM * 1e-6, "nu_m2_s": NU, "nx": nx,
+                                  "precision": precision},
+                      reports=reports, at_roundoff=bool(max(errs) < 1e-9))
+
+
+def convergence_summary(result: dict) -> list[str]:
+    """The lines printed for a convergence study (errors per h, observed orders, and the
+    viscosity and temporal studies where the result has them)."""
+    lines = [f"  h = {h:.4g} m   relative L2 error = {e:.3e}"
+             for h, e in zip(result["h"], result["errors"])]
+    lines.append(f"{result['case']} ({result['solver']}): observed order "
+                 f"{result['observed_order']:.3f} (pairwise "
+                 f"{', '.join(f'{o:.3f}' for o in result['pairwise_orders'])})")
+    if "nu_relative_error" in result:
+        lines.append("  effective viscosity from the energy decay, relative error: "
+                     + ", ".join(f"{e:.2e}" for e in result["nu_relative_error"]))
+    if "temporal_errors" in result:
+        lines.append(f"  temporal order {result['temporal_order']:.3f} (dt = "
+                     + ", ".join(f"{d:.3g}" for d in result["temporal_dt"]) + " s; errors "
+                     + ", ".join(f"{e:.2e}" for e in result["temporal_errors"]) + ")")
+    if result.get("at_roundoff"):
+        lines.append("  all errors are at round-off level: the scheme is exact for this flow, "
+                     "so the 'order' above is noise")
+    return lines
+
+
+def convergence_figure(result: dict, path) -> list[Path]:
+    """Error against h (PNG at ``path``), and error against dt beside it (``*_temporal.png``)
+    when the result has a temporal study."""
+    path = Path(path)
+    p = result.get("parameters", {})
+    label = f"{result['solver']} {p.get('collision', '')} tau={p.get('tau', float('nan')):.3g}"
+    if result["solver"] != "lbm":
+        label = result["solver"]
+    out = [plot_convergence([{"label": label, "h": result["h"], "errors": result["errors"]}],
+                            path, title=f"{result['case']}: observed order "
+                                        f"{result['observed_order']:.2f}")]
+    if "temporal_dt" in result:
+        out.append(plot_temporal_convergence(
+            result["temporal_dt"], result["temporal_errors"],
+            path.with_name(path.stem + "_temporal.png"),
+            title=f"{result['case']} ({result['solver']}), grid {result['temporal_grid']}^2: "
+                  f"temporal order {result['temporal_order']:.2f}"))
+    return out
+
+
+def shear_cell_scene(name, solver, shear_rate, dt, duration, cell, n=70, **sections) -> dict:
+    """One cell at the centre of an n x n Couette box at the seed's h = 1/7 um; the walls move
+    at +-shear_rate L/2. The FFT solver's tethers get a tenth of their stable stiffness at dt."""
+    L = n * SEED_H
+    raw = {"name": name, "solver": solver,
+           "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{SEED_H!r} m"},
+           "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
+           "flow": {"drive": "couette", "top_wall_velocity": f"{shear_rate * L / 2!r} m/s",
+                    "bottom_wall_velocity": f"{-shear_rate * L / 2!r} m/s"},
+           "time": {"dt": f"{dt!r} s", "duration": f"{duration!r} s"},
+           "lbm": {"collision": "trt", "max_mach": 0.3},
+           "fftns": {"tether_stiffness":
+                     f"{0.1 * 1000 * SEED_H * (TETHER_DT_COEFF / dt) ** 2!r} N/m^3"},
+           "output": {"profile_plot": False},
+           "cells": [{"center": [f"{L / 2!r} m", f"{L / 2!r} m"], **cell}]}
+    raw.update(sections)
+    return raw

@@ -1,0 +1,83 @@
+"""A platelet in shear: its largest deviation from a circle at several shear rates against the
+seed's < 1 % (Crowl & Fogelson 2010, section 3.2).
+
+    ibframe validate platelet-shear --solver lbm --json results/platelet_lbm.json
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from ibframe.errors import IbframeWarning
+from ibframe.scene import load_scene
+from ibframe.simulation import build
+
+from ..base import Case, Reals, SolverName, Time, options
+from ._common import SEED_H, shear_cell_scene
+
+
+@options
+class Options:
+    solver: SolverName() = "lbm"
+    """Fluid solver (a registered one: lbm, fftns). Default lbm."""
+    shear_rates: Reals(gt=0, unit="1/s", example="100,600,1200") = (100.0, 600.0, 1200.0)
+    """Shear rates [1/s], written without the unit, one run each. Default 100,600,1200."""
+    t_end: Time(gt=0) = 2e-4
+    """Simulated time of each run, e.g. '0.2 ms' or 2e-4 (seconds). Default 2e-4 s (about 17
+    membrane relaxation times mu R / S)."""
+    dt: Time(gt=0) = 2e-8
+    """Time step, e.g. '20 ns' or 2e-8 (seconds). Default 2e-8 s (the seed's)."""
+
+
+def run(o: Options) -> dict:
+    """A platelet (2 um circle, the seed's Table II: S = 1e-1 dyn/cm, EB = 2e-11 dyn cm) at the
+    centre of a 10 um Couette channel at the seed's h = 1/7 um and dt = 2e-8 s, for each shear
+    rate: the largest deviation from a circle over the run (max |r_k - r_mean| / r_mean over
+    the markers, and axis ratio - 1), against the seed's < 1 % (section 3.2). t_end = 2e-4 s is
+    about 17 membrane relaxation times mu R / S."""
+    solver, t_end, dt = o.solver, o.t_end, o.dt
+    rows = []
+    for g in o.shear_rates:
+        raw = shear_cell_scene("platelet_shear", solver, g, dt, t_end, {"kind": "platelet"})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IbframeWarning)
+            sim = build(load_scene(raw))
+        dev, ar = 0.0, 0.0
+        t0 = time.perf_counter()
+        # TODO(model-callbacks)
+        for _ in range(20):
+            sim.run(duration=t_end / 20, progress=False, output=False)
+            X = sim.cells.unwrapped(sim.structures.X, 0)
+            d = sim.cells.diagnostics(sim.structures.X)
+            r = np.hypot(X[:, 0] - X[:, 0].mean(), X[:, 1] - X[:, 1].mean())
+            dev = max(dev, float(np.max(np.abs(r / r.mean() - 1))))
+            ar = max(ar, float(d["axis_ratio"][0] - 1))
+        rows.append({"shear_rate_1_s": g, "max_radial_deviation": dev,
+                     "max_axis_ratio_minus_1": ar,
+                     "final_radial_deviation": float(np.max(np.abs(r / r.mean() - 1))),
+                     "final_axis_ratio_minus_1": float(d["axis_ratio"][0] - 1),
+                     "capillary_number": 1.2e-3 * g * 1e-6 / 1e-4, "below_1_percent": bool(dev < 0.01),
+                     "wall_seconds": time.perf_counter() - t0, "steps": sim.solver.step_count})
+    return {"case": "platelet-shear", "solver": solver, "h_m": SEED_H, "dt_s": dt,
+            "t_end_s": t_end, "results": rows,
+            "criterion": "deviation from a circle < 1 % (Crowl & Fogelson 2010, section 3.2)"}
+
+
+def summary(result: dict) -> list[str]:
+    return [f"  {r['shear_rate_1_s']:g} 1/s: largest deviation from a circle "
+            f"{100 * r['max_radial_deviation']:.3f} % (axis ratio - 1: "
+            f"{100 * r['max_axis_ratio_minus_1']:.3f} %; at the end "
+            f"{100 * r['final_radial_deviation']:.3f} %; "
+            f"Ca = mu gamma R / S = {r['capillary_number']:.3g}), "
+            + ("below" if r["below_1_percent"] else "ABOVE") + " the seed's 1 %"
+            for r in result["results"]]
+
+
+def figure(result: dict, path) -> list:
+    return []   # the result is a table (printed and in the JSON)
+
+
+CASE = Case("platelet-shear", "a platelet in Couette shear at the seed's h and dt: largest "
+            "deviation from a circle against the seed's 1 %", Options, run, summary, figure)

@@ -1,0 +1,143 @@
+"""Decaying Taylor-Green vortex on a fully periodic 50 um box against the exact decay
+exp(-2 nu k^2 t): spatial order, temporal order (FFT solver) and the effective viscosity.
+
+    ibframe validate taylor-green --solver fftns --json results/tg_fft.json
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ibframe.scene import load_scene
+from ibframe.simulation import build
+
+from ..base import Case, Choice, Integer, Integers, Real, SolverName, Switch, options
+from ._common import DENSITY, NU, VISCOSITY, convergence_figure, convergence_summary, observed_orders
+
+TG_LENGTH = 50e-6   # box side [m]
+TG_U0 = 0.05        # velocity amplitude [m/s]  (Re = U0 L / nu ~ 2)
+
+
+@options
+class Options:
+    solver: SolverName() = "lbm"
+    """Fluid solver (a registered one: lbm, fftns). Default lbm."""
+    resolutions: Integers(ge=4) = (16, 32, 64)
+    """Nodes along each side of the box, one run each, e.g. 16,32,64 (the default)."""
+    tau: Real(gt=0.5) = 0.8
+    """LBM relaxation time kept fixed under refinement; sets dt = (tau - 1/2) h^2 / (3 nu) of
+    the spatial study for every solver (dimensionless, > 1/2). Default 0.8."""
+    collision: Choice("bgk", "trt") = "bgk"
+    """LBM collision operator: bgk or trt. Default bgk."""
+    temporal_n: Integer(ge=4) = 32
+    """Nodes along each side of the grid of the temporal study (solvers other than lbm).
+    Default 32."""
+    temporal_steps: Integers(ge=1, example="8,16,32,64") = (8, 16, 32, 64)
+    """Step counts of the temporal study (dt = t_end / steps), e.g. 8,16,32,64 (the default)."""
+    t_end_decay: Real(gt=0) = 1.0
+    """End time in units of the velocity decay time 1 / (2 nu k^2) (dimensionless). Default 1."""
+    advection: Switch() = True
+    """FFT solver: keep the advection term (true, the default) or solve Stokes flow (false)."""
+    precision: Choice("float64", "float32") = "float64"
+    """LBM storage precision: float64 or float32. Default float64."""
+    resolutions_only: Switch() = False
+    """Skip the temporal study (true/false). Default false."""
+
+
+def taylor_green_velocity(x, y, U0, k):
+    """u = U0 (-cos kx sin ky, sin kx cos ky), shape (2, ny, nx) for node coordinates x, y."""
+    X, Y = np.meshgrid(x, y)
+    return U0 * np.stack([-np.cos(k * X) * np.sin(k * Y), np.sin(k * X) * np.cos(k * Y)])
+
+
+def _tg_run(solver, n, dt, t_end, collision="bgk", extra=None):
+    """One Taylor-Green run: returns (final velocity, exact continuous, exact semi-discrete, E0,
+    E(t), t, steps, wall seconds, report)."""
+    h = TG_LENGTH / n
+    steps = max(1, int(round(t_end / dt)))
+    raw = {"name": f"taylor_green_n{n}", "solver": solver,
+           "domain": {"length": f"{TG_LENGTH!r} m", "width": f"{TG_LENGTH!r} m", "h": f"{h!r} m",
+                      "y_boundary": "periodic"},
+           "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
+           "time": {"dt": f"{dt!r} s", "duration": f"{steps * dt!r} s"},
+           "lbm": {"collision": collision, "max_mach": 0.3}, "output": {"profile_plot": False}}
+    for k, v in (extra or {}).items():
+        raw.setdefault(k, {}).update(v)
+    scene = load_scene(raw)
+    sim = build(scene)
+    g = sim.solver.ib_grid
+    k = 2 * np.pi / TG_LENGTH
+    u0 = taylor_green_velocity(g.x, g.y, TG_U0, k)
+    sim.solver.initialize(velocity=u0)
+    e0 = sim.solver.kinetic_energy()
+    t0 = time.perf_counter()
+    res = sim.run(progress=False, output=False)
+    wall = time.perf_counter() - t0
+    t = sim.solver.t
+    u = sim.solver.fields()["velocity"]
+    exact = u0 * math.exp(-2 * NU * k * k * t)
+    lam_h = (8.0 / h ** 2) * math.sin(k * h / 2) ** 2  # -symbol of the 5-point Laplacian
+    semi = u0 * math.exp(-NU * lam_h * t)
+    return u, exact, semi, e0, sim.solver.kinetic_energy(), t, res.steps, wall, res.report
+
+
+def _rel(a, b):
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def run(o: Options) -> dict:
+    """Decaying Taylor-Green vortex against the exact decay exp(-2 nu k^2 t).
+
+    Spatial study: diffusive scaling dt = (tau - 1/2) h^2 / (3 nu) at ``resolutions``; error
+    against the exact continuous solution. Temporal study (FFT solver): grid ``temporal_n``, a
+    fixed end time, dt = t_end / steps; error against the exact solution of the spatially
+    discrete equations (the mode decays with the 5-point Laplacian's eigenvalue, and the
+    projected advection of this flow vanishes discretely), so only the time error is measured.
+    The effective viscosity is recovered from the kinetic-energy decay E(t) = E0 exp(-4 nu k^2 t)
+    at every grid.
+    """
+    solver, tau, collision = o.solver, o.tau, o.collision
+    k = 2 * np.pi / TG_LENGTH
+    t_end = o.t_end_decay / (2 * NU * k * k)
+    extra = {"fftns": {"advection": o.advection}, "lbm": {"precision": o.precision}}
+    hs, errs, nu_eff, steps_l, walls = [], [], [], [], []
+    for n in o.resolutions:
+        h = TG_LENGTH / n
+        dt = (tau - 0.5) * h * h / (3 * NU)
+        u, exact, semi, e0, e1, t, steps, wall, rep = _tg_run(solver, n, dt, t_end, collision, extra)
+        hs.append(h)
+        errs.append(_rel(u, exact))
+        nu_eff.append(-math.log(e1 / e0) / (4 * k * k * t))
+        steps_l.append(steps)
+        walls.append(wall)
+    pair, fit = observed_orders(hs, errs)
+    out = {"case": "taylor-green", "solver": solver, "h": hs, "errors": errs,
+           "observed_order": pair[-1] if pair else float("nan"), "pairwise_orders": pair,
+           "fit_order": fit, "resolutions": list(o.resolutions), "steps": steps_l,
+           "wall_seconds": walls, "nu_input_m2_s": NU, "nu_effective_m2_s": nu_eff,
+           "nu_relative_error": [abs(v / NU - 1) for v in nu_eff],
+           "parameters": {"tau": tau, "collision": collision, "U0_m_s": TG_U0,
+                          "L_m": TG_LENGTH, "t_end_s": t_end, "advection": o.advection}}
+    # the LBM's dt is tied to tau (diffusive scaling), so only the other solvers get the
+    # temporal study
+    if solver != "lbm" and not o.resolutions_only:
+        dts, terrs = [], []
+        for m in o.temporal_steps:
+            dt = t_end / m
+            u, exact, semi, *_ = _tg_run(solver, o.temporal_n, dt, t_end, collision, extra)
+            dts.append(dt)
+            terrs.append(_rel(u, semi))
+        tpair, tfit = observed_orders(dts, terrs)
+        out.update({"temporal_dt": dts, "temporal_errors": terrs,
+                    "temporal_order": tpair[-1] if tpair else float("nan"),
+                    "temporal_pairwise_orders": tpair, "temporal_grid": o.temporal_n})
+    return out
+
+
+summary = convergence_summary
+figure = convergence_figure
+
+CASE = Case("taylor-green", "decaying Taylor-Green vortex on a periodic box: spatial (and, FFT, "
+            "temporal) order, effective viscosity", Options, run, summary, figure)
