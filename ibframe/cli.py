@@ -25,12 +25,8 @@ def _cmd_run(args) -> int:
         sim = build(scene)
     for w in sim.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    rep = sim.solver.report()
     head = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
-                     for k, v in rep.items() if v is not None and k in
-                     ("solver", "collision", "tau", "mach_expected", "nx", "ny", "precision",
-                      "ny_box", "advection", "tether_stiffness_N_m3", "tether_dt_limit_s",
-                      "fft_backend"))
+                     for k, v in sim.solver.headline().items() if v is not None)
     print(f"ibframe: scene '{scene.name}' ({head}); {sim.threads} thread(s)")
     from .simulation import Interrupted
     try:
@@ -44,9 +40,8 @@ def _cmd_run(args) -> int:
         return 130
     print(f"ibframe: {res.steps} steps to t = {res.t:.6g} s in {res.wall_seconds:.2f} s "
           f"({res.mlups:.1f} MLUPS)")
-    dv = getattr(sim.solver, "density_variation", None)
-    if dv is not None:
-        print(f"ibframe: max density variation |rho - rho0| / rho0 = {dv():.3g}")
+    for what, value in sim.solver.diagnostics().items():
+        print(f"ibframe: {what} = {value:.3g}")
     if res.profile_error is not None:
         what = "the cell-free analytic one" if scene.cells else "the analytic one"
         print(f"ibframe: relative L2 error of the velocity profile against {what}: "
