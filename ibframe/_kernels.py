@@ -14,10 +14,10 @@ x is always periodic (period nx h); y is periodic when ``periodic_y`` is true.
 The work is split as the IB step uses it: the stencil of :func:`stencil_kernel` computes every
 marker's weights and first indices once (and, in the same pass, rejects non-finite markers and,
 with walls, markers whose stencil leaves the grid); :func:`spread_stencil` and
-:func:`interpolate_stencil` reuse them (the seed's scheme spreads and interpolates at the same
-positions). The kernels take arrays and scalars only; :mod:`ibframe.coupling` checks shapes and
-turns a rejected marker into an error naming it. Plain-numpy references and one-call forms for the
-tests are in :mod:`ibframe._kernels_reference`.
+:func:`interpolate_stencil` reuse them (the scheme of Crowl & Fogelson 2010 spreads and
+interpolates at the same positions). The kernels take arrays and scalars only;
+:mod:`ibframe.coupling` checks shapes and turns a rejected marker into an error naming it.
+Plain-numpy references and one-call forms for the tests are in :mod:`ibframe._kernels_reference`.
 
 Why the code has this shape
 ---------------------------
@@ -178,6 +178,29 @@ def _column_store(support):
     return register_jitable(inline="always")(namespace["store"])
 
 
+@njit(parallel=True, cache=True, fastmath=_STENCIL_FASTMATH)
+def _stencil_offsets(X, h, x0, y0, support, periodic_y, nx, ny, W, I):
+    """The kernel-independent part of the stencil (compiled once for all kernels): first
+    indices into I, offsets t = s - first into W[0, k] and W[support, k]; returns the number of
+    rejected markers."""
+    n = X.shape[0]
+    _check_grid(ny, nx)
+    fnx, fny = float(nx), float(ny)
+    for k in prange(n):          # de-interleave X first (the loop below then vectorises)
+        W[0, k] = X[k, 0]
+        W[support, k] = X[k, 1]
+    nbad = 0
+    for k in prange(n):
+        tx, ty, i0, j0, ok = _stencil_index(W[0, k], W[support, k], h, x0, y0, support,
+                                            periodic_y, fnx, fny)
+        W[0, k] = tx
+        W[support, k] = ty
+        I[0, k] = i0
+        I[1, k] = j0
+        nbad += 0 if ok else 1
+    return nbad
+
+
 @functools.lru_cache(maxsize=None)
 def _stencil_for(weights, support, digest):
     """Compile the stencil of :func:`stencil_kernel` for one ``weights`` function (inlined: it
@@ -187,26 +210,12 @@ def _stencil_for(weights, support, digest):
     @njit(parallel=True, cache=True, fastmath=_STENCIL_FASTMATH)
     def stencil(X, h, x0, y0, periodic_y, nx, ny, W, I):
         definition = digest  # noqa: F841 (a closure variable: keys the disk cache, see above)
-        n = X.shape[0]
-        _check_grid(ny, nx)
-        fnx, fny = float(nx), float(ny)
-        for k in prange(n):          # de-interleave X first (the loops below then vectorise)
-            W[0, k] = X[k, 0]
-            W[support, k] = X[k, 1]
-        nbad = 0
-        for k in prange(n):
-            tx, ty, i0, j0, ok = _stencil_index(W[0, k], W[support, k], h, x0, y0, support,
-                                                periodic_y, fnx, fny)
-            W[0, k] = tx
-            W[support, k] = ty
-            I[0, k] = i0
-            I[1, k] = j0
-            nbad += 0 if ok else 1
-        for k in prange(n):          # the weights from the offsets t = s - first
+        nbad = _stencil_offsets(X, h, x0, y0, support, periodic_y, nx, ny, W, I)
+        for k in prange(X.shape[0]):          # the weights from the offsets t = s - first
             store(W, support, k, weights(W[support, k]))
             store(W, 0, k, weights(W[0, k]))
         if nbad > 0:
-            for k in range(n):
+            for k in range(X.shape[0]):
                 if I[0, k] < 0:
                     return k
         return -1

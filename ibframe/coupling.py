@@ -25,7 +25,7 @@ from .grid import IBGrid
 class Stencil:
     """The delta stencils of one set of marker positions (weights, first indices), from
     :meth:`IBCoupling.stencil`; reused by every spread and interpolation at those positions (the
-    seed's scheme spreads and interpolates at the same X^n). Arrays as in
+    scheme of Crowl & Fogelson 2010 spreads and interpolates at the same X^n). Arrays as in
     :func:`ibframe._kernels.stencil_kernel`: W (2 support, N) weights, I (2, N) first indices."""
 
     __slots__ = ("W", "I", "n")

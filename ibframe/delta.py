@@ -124,11 +124,13 @@ def _ufunc_of(fn: ScalarPhi):
 
 
 @functools.lru_cache(maxsize=None)
-def _jitable(fn: Callable) -> Callable:
-    """``fn`` made callable from numba code, inlined into the caller (so that it is compiled with
-    the caller's fast-math flags and can vectorise with the caller's loop). Once per function:
-    a second registration of the same function would give numba two typing templates for it."""
-    return register_jitable(inline="always")(fn)
+def _jitable(fn: Callable, inline: str) -> Callable:
+    """``fn`` made callable from numba code. ``weights`` are inlined into the caller
+    (``"always"``): compiled with the stencil's fast-math flags, and vectorised with its loop.
+    ``phi`` is called (``"never"``): the default weights call it per node, where inlining each
+    node's branches triples the compile time for no speed. Once per function: a second
+    registration of one function would give numba two typing templates for it."""
+    return register_jitable(inline=inline)(fn)
 
 
 @functools.lru_cache(maxsize=None)
@@ -140,7 +142,7 @@ def _weights_from_phi(phi: ScalarPhi, support: int) -> Weights:
            "".join(f"phi(t - {a}.0), " for a in range(support)) + ")\n")
     namespace = {"phi": phi}
     exec(compile(src, f"<weights of {phi.__qualname__}, support {support}>", "exec"), namespace)
-    return _jitable(namespace["weights"])
+    return _jitable(namespace["weights"], "always")
 
 
 def register_delta(
@@ -169,9 +171,11 @@ def register_delta(
         if desc is None:
             doc = (phi.__doc__ or "").strip()
             desc = doc.splitlines()[0] if doc else name
-        w = _weights_from_phi(_jitable(phi), support) if weights is None else _jitable(weights)
+        phi_j = _jitable(phi, "never")
+        w = (_weights_from_phi(phi_j, support) if weights is None
+             else _jitable(weights, "always"))
         DELTA_KERNELS[name] = DeltaKernel(name=name, support=support, description=desc,
-                                          citation=citation, scalar_phi=_jitable(phi), weights=w)
+                                          citation=citation, scalar_phi=phi_j, weights=w)
         return phi
 
     return deco

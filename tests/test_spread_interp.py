@@ -333,9 +333,8 @@ def test_coupling_up_to_the_walls_with_wall_rows(kernel):
     for an even support the one on the lower wall too)."""
     h, nch, nx, n = 0.25, 9, 12, 400                  # h a power of two: the walls are exact
 
-    def grid(pad):
-        return IBGrid(nx=nx, ny=nch + 2 * pad, h=h, x0=0.0, y0=(0.5 - pad) * h,
-                      periodic_y=False, pad=pad)
+    def grid(rows):                                   # rows beyond each wall (the 7th field)
+        return IBGrid(nx, nch + 2 * rows, h, 0.0, (0.5 - rows) * h, False, rows)
 
     g = grid(kernel.wall_rows)
     lo, hi = g.y_range
