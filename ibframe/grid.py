@@ -12,18 +12,18 @@ class IBGrid:
 
     Node ``(j, i)`` sits at ``(x0 + i*h, y0 + j*h)`` [m]. Arrays on this grid have shape
     ``(ny, nx)`` per component (vector fields: ``(2, ny, nx)``), x the last axis.
-    x is always periodic with period ``nx*h``; y is periodic when ``periodic_y``. ``pad`` rows below
-    y = 0 and above y = width lie outside the physical domain: for the LBM they are ghost rows the
-    solver fills by odd reflection (Crowl & Fogelson 2010, section 2.4); for a periodic-box solver
-    with tethered walls they are the fluid beyond the walls.
+    x is always periodic with period ``nx*h``; y is periodic when ``periodic_y``. The
+    ``outside_rows`` rows below y = 0 and above y = width lie outside the physical domain (the
+    channel): the IB spreads and interpolates there, fields and profiles leave them out. What the
+    solver keeps in them is its own business.
 
     Attributes
     ----------
-    nx, ny : node counts (ny includes the pad rows).
+    nx, ny : node counts (ny includes the outside rows).
     h : spacing [m].
     x0, y0 : position of node (0, 0) [m].
     periodic_y : whether y wraps.
-    pad : rows outside the physical domain on each side.
+    outside_rows : rows outside the physical domain on each side.
     """
 
     nx: int
@@ -32,13 +32,13 @@ class IBGrid:
     x0: float
     y0: float
     periodic_y: bool
-    pad: int = 0
+    outside_rows: int = 0
 
     def __post_init__(self):
         if self.nx < 1 or self.ny < 1 or not self.h > 0:
             raise ValueError(f"IBGrid needs nx, ny >= 1 and h > 0, got {self.nx}, {self.ny}, {self.h}")
-        if 2 * self.pad >= self.ny:
-            raise ValueError("IBGrid: pad rows leave no physical rows")
+        if 2 * self.outside_rows >= self.ny:
+            raise ValueError("IBGrid: the outside rows leave no physical rows")
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -51,13 +51,13 @@ class IBGrid:
 
     @property
     def y(self) -> np.ndarray:
-        """Node y-coordinates, shape (ny,) [m] (pad rows included)."""
+        """Node y-coordinates, shape (ny,) [m] (outside rows included)."""
         return self.y0 + self.h * np.arange(self.ny)
 
     @property
     def interior(self) -> slice:
-        """Row slice of the physical rows (the channel, without pad rows)."""
-        return slice(self.pad, self.ny - self.pad)
+        """Row slice of the physical rows (the channel, without the outside rows)."""
+        return slice(self.outside_rows, self.ny - self.outside_rows)
 
     @property
     def period_x(self) -> float:
@@ -68,7 +68,7 @@ class IBGrid:
         """(ymin, ymax) [m] a marker may occupy: the walls when walled, the box when periodic."""
         if self.periodic_y:
             return (-np.inf, np.inf)
-        return (self.y0 + (self.pad - 0.5) * self.h, self.y0 + (self.ny - self.pad - 0.5) * self.h)
+        return (self.y0 + (self.outside_rows - 0.5) * self.h, self.y0 + (self.ny - self.outside_rows - 0.5) * self.h)
 
     def zeros(self, ncomp: int = 2, dtype=np.float64) -> np.ndarray:
         """A zero field on this grid, shape (ncomp, ny, nx)."""

@@ -1,79 +1,34 @@
-"""The one bridge between the core and concrete solvers/structures.
+"""The one bridge between the core and everything it does not import: solvers, structures,
+validation cases and benchmarks.
 
-``ibframe`` never imports ``solvers`` or ``structures`` directly. Fluid solvers are found through
-the ``ibframe.solvers`` entry-point group (declared in pyproject.toml) or registered explicitly
-with :func:`register_solver` (for tests and plug-ins that are not installed).
+``ibframe`` never imports ``solvers``, ``structures`` or ``validation`` directly. Each kind of
+plug-in is a *group*: its members are declared as entry points (pyproject.toml) under the
+group's name, or registered explicitly with :func:`register` (tests, plug-ins that are not
+installed); an explicit registration takes precedence over an entry point of the same name.
+
+=====================  ===============================  ========================================
+group                  what a member is                  used by
+=====================  ===============================  ========================================
+``ibframe.solvers``    a :class:`~ibframe.fluid.FluidSolver` subclass   scenes (``solver = ...``)
+``ibframe.structures`` a structure factory              the model (cells, packing, walls)
+``ibframe.validation`` a validation case                ``ibframe validate CASE``
+``ibframe.benchmarks`` a benchmark                      ``ibframe bench NAME``
+=====================  ===============================  ========================================
+
+What the CLI uses of a case or a benchmark (built with ``validation.base.Case`` / ``Benchmark``):
+``name``; ``description`` (one line); ``parse(values: dict[str, str]) -> options`` (flag name
+without dashes, '_' for '-' -> the value as typed; raises an IbframeError that names the flag);
+``usage() -> list[str]`` (one line per option); ``run(options) -> dict`` (JSON-ready); and for a
+case also ``summary(result) -> list[str]`` and ``figure(result, png_path) -> list[Path]``.
 """
 from __future__ import annotations
 
 from importlib import metadata
 
-from .errors import SceneError
+from .errors import IbframeError, SceneError
 
-_SOLVERS: dict[str, object] = {}
-_ENTRY_POINTS_LOADED = False
-
-
-def register_solver(name: str, cls=None):
-    """Register a FluidSolver class under ``name``; usable as a decorator."""
-
-    def deco(c):
-        _SOLVERS[name] = c
-        return c
-
-    return deco(cls) if cls is not None else deco
-
-
-def _entry_points(group: str = "ibframe.solvers") -> dict[str, metadata.EntryPoint]:
-    return {ep.name: ep for ep in metadata.entry_points(group=group)}
-
-
-def available_solvers() -> list[str]:
-    """Names of all solvers known (registered or declared as entry points)."""
-    return sorted(set(_SOLVERS) | set(_entry_points()))
-
-
-def get_solver(name: str):
-    """The FluidSolver class registered under ``name`` (loads its entry point on first use)."""
-    if name not in _SOLVERS:
-        eps = _entry_points()
-        if name not in eps:
-            raise SceneError(f"solver = {name!r}: unknown solver (available: "
-                             f"{', '.join(available_solvers())})")
-        _SOLVERS[name] = eps[name].load()
-    return _SOLVERS[name]
-
-
-_STRUCTURES: dict[str, object] = {}
-
-
-def register_structure(name: str, cls=None):
-    """Register a structure class (e.g. 'tethered_wall') under ``name``; usable as a decorator."""
-
-    def deco(c):
-        _STRUCTURES[name] = c
-        return c
-
-    return deco(cls) if cls is not None else deco
-
-
-def get_structure(name: str):
-    """The structure class registered under ``name`` (entry-point group ``ibframe.structures``)."""
-    if name not in _STRUCTURES:
-        eps = _entry_points("ibframe.structures")
-        if name not in eps:
-            raise KeyError(f"unknown structure {name!r} (available: "
-                           f"{', '.join(sorted(set(_STRUCTURES) | set(eps)))})")
-        _STRUCTURES[name] = eps[name].load()
-    return _STRUCTURES[name]
-
-
-# ---------------------------------------------------------------------------------------------
-# Applications: validation cases and benchmarks, looked up by group and name
-# ---------------------------------------------------------------------------------------------
-
-from .errors import IbframeError  # noqa: E402
-
+SOLVERS = "ibframe.solvers"
+STRUCTURES = "ibframe.structures"
 #: entry-point group of the validation cases (``ibframe validate CASE``)
 CASES = "ibframe.validation"
 #: entry-point group of the benchmarks (``ibframe bench NAME``)
@@ -86,18 +41,12 @@ class RegistryError(IbframeError, LookupError):
     """No object of that name in the group (message: one line with the names available)."""
 
 
+def _entry_points(group: str) -> dict[str, metadata.EntryPoint]:
+    return {ep.name: ep for ep in metadata.entry_points(group=group)}
+
+
 def register(group: str, name: str, obj=None):
-    """Register ``obj`` under ``name`` in ``group`` (e.g. :data:`CASES`); usable as a decorator.
-
-    An explicit registration takes precedence over an entry point of the same name.
-
-    What the CLI uses of an object in :data:`CASES` or :data:`BENCHMARKS` (built with
-    ``validation.base.Case`` / ``Benchmark``): ``name``; ``description`` (one line);
-    ``parse(values: dict[str, str]) -> options`` (flag name without dashes, '_' for '-' ->
-    the value as typed; raises an IbframeError that names the flag); ``usage() -> list[str]``
-    (one line per option); ``run(options) -> dict`` (JSON-ready); and for a case also
-    ``summary(result) -> list[str]`` and ``figure(result, png_path) -> list[Path]``.
-    """
+    """Register ``obj`` under ``name`` in ``group``; usable as a decorator."""
 
     def deco(o):
         _ENTRIES.setdefault(group, {})[name] = o
@@ -107,7 +56,8 @@ def register(group: str, name: str, obj=None):
 
 
 def unregister(group: str, name: str) -> None:
-    """Remove an explicit registration (entry points stay declared)."""
+    """Remove an explicit registration (entry points stay declared; one that was loaded is
+    forgotten and loaded again on the next lookup)."""
     _ENTRIES.get(group, {}).pop(name, None)
 
 
@@ -128,3 +78,38 @@ def lookup(group: str, name: str):
                                 f"{', '.join(available(group)) or 'none'})")
         reg[name] = eps[name].load()
     return reg[name]
+
+
+# -- the named forms the core uses ---------------------------------------------------------------
+
+def register_solver(name: str, cls=None):
+    """Register a FluidSolver class under ``name``; usable as a decorator."""
+    return register(SOLVERS, name, cls)
+
+
+def unregister_solver(name: str) -> None:
+    unregister(SOLVERS, name)
+
+
+def available_solvers() -> list[str]:
+    """Names of all solvers known (registered or declared as entry points)."""
+    return available(SOLVERS)
+
+
+def get_solver(name: str):
+    """The FluidSolver class registered under ``name`` (raises SceneError naming the choices)."""
+    try:
+        return lookup(SOLVERS, name)
+    except RegistryError:
+        raise SceneError(f"solver = {name!r}: unknown solver (available: "
+                         f"{', '.join(available_solvers())})") from None
+
+
+def register_structure(name: str, cls=None):
+    """Register a structure factory (e.g. 'tethered_wall') under ``name``; usable as a decorator."""
+    return register(STRUCTURES, name, cls)
+
+
+def get_structure(name: str):
+    """The structure factory registered under ``name`` (group ``ibframe.structures``)."""
+    return lookup(STRUCTURES, name)

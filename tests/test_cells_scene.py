@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 import ibframe
+from ibframe.registry import available_solvers
+from ibframe.stepping import available_schemes
 
 
 def scene(cells, **over):
@@ -78,7 +80,7 @@ def test_run_writes_cells_and_markers(tmp_path):
         assert off[-1] == f["markers/X"].shape[1]
 
 
-@pytest.mark.parametrize("scheme", ["seed", "midpoint"])
+@pytest.mark.parametrize("scheme", available_schemes())
 def test_stiff_membrane_blow_up_names_the_cell(scheme):
     # the seed's RBC (K = 5e2 dyn/cm) at dt = 1e-7 s, h = 0.5 um is far past the explicit limit
     raw = scene([RBC], time={"dt": "1e-7 s", "duration": "1e-4 s"}, lbm={"max_mach": 0.3},
@@ -93,8 +95,8 @@ def test_stiff_membrane_blow_up_names_the_cell(scheme):
                                   "density deviation"))
 
 
-@pytest.mark.parametrize("solver", ["lbm", "fftns"])
-@pytest.mark.parametrize("scheme", ["seed", "midpoint"])
+@pytest.mark.parametrize("solver", available_solvers())
+@pytest.mark.parametrize("scheme", available_schemes())
 def test_schemes_run_on_both_solvers_and_conserve_momentum_balance(solver, scheme):
     raw = scene([RBC | {"area_modulus": "1e-1 dyn/cm"}, PLT],
                 ib={"scheme": scheme}, time={"dt": "2e-8 s", "duration": "2e-6 s"})
@@ -113,15 +115,15 @@ def test_seed_dt_with_seed_rbc_warns_with_the_measured_limit():
     `ibframe validate stiff-membrane`); dt = 2e-8 s is 6.4x over, and the framework says so."""
     from validation.cases.stiff_membrane import stiff_scene
     with pytest.warns(ibframe.errors.IbframeWarning, match=r"cells\[0\] \(rbc\).*by 6.4x"):
-        sim = ibframe.build(ibframe.load_scene(stiff_scene("lbm", "seed", 2e-8, 10)))
-    dt_max, i = sim.membrane_dt_limit()
-    assert dt_max == pytest.approx(3.12e-9, rel=0.01) and i == 0
+        sim = ibframe.build(ibframe.load_scene(stiff_scene("lbm", "explicit", 2e-8, 10)))
+    dt_max, who = sim.membrane_dt_limit()
+    assert dt_max == pytest.approx(3.12e-9, rel=0.01) and who == "cells[0] (rbc)"
 
 
 @pytest.mark.parametrize("factor,stable", [(0.8, True), (1.5, False)])
 def test_stiff_rbc_stability_limit_lbm(factor, stable):
     from validation.cases.stiff_membrane import stiff_run_is_stable
-    assert stiff_run_is_stable("lbm", "seed", factor * 3.12e-9, steps=2000) is stable
+    assert stiff_run_is_stable("lbm", "explicit", factor * 3.12e-9, steps=2000) is stable
 
 
 def test_plot_command_draws_snapshots_and_gif(tmp_path):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import ibframe
+from ibframe.registry import available_solvers
 
 
 def scene(solver, cells=True, **over):
@@ -44,7 +45,7 @@ def frames(path):
     return out
 
 
-@pytest.mark.parametrize("solver", ["lbm", "fftns"])
+@pytest.mark.parametrize("solver", available_solvers())
 def test_restart_equals_uninterrupted_run_bit_for_bit(solver, tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     ibframe.build(scene(solver)).run(progress=False, directory=a)
@@ -153,7 +154,7 @@ threads = 1
         assert f["frames/time"].shape[0] >= 1
 
 
-@pytest.mark.parametrize("solver", ["lbm", "fftns"])
+@pytest.mark.parametrize("solver", available_solvers())
 def test_results_do_not_depend_on_the_thread_count(solver, tmp_path):
     """LBM, spreading (blocks of row bands), interpolation and membrane forces are bitwise
     independent of the thread count; FFTW's threaded plans agree to round-off."""

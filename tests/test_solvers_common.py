@@ -5,10 +5,27 @@ import pytest
 import ibframe
 from ibframe.delta import DELTA_KERNELS
 from ibframe.scene import scene_to_dict
-from ibframe.structure import StructureSet
+from ibframe.registry import available_solvers, get_solver, register_solver, unregister_solver
+from ibframe.structure import Structure, StructureSet
+from tests.minimal_solver import SpectralStokesSolver
 from validation.cases import couette, poiseuille
 
-SOLVERS = ["lbm", "fftns"]
+#: a solver written inside the test suite (tests/minimal_solver.py), registered for this module
+THIRD = "spectral_stokes"
+#: every installed solver, and the third one
+SOLVERS = available_solvers() + [THIRD]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def third_solver():
+    register_solver(THIRD, SpectralStokesSolver)
+    yield
+    unregister_solver(THIRD)
+
+
+def needs_walls(solver):
+    if not get_solver(solver).supports_walls:
+        pytest.skip(f"{solver} has no walls (supports_walls = False)")
 
 
 def periodic_scene(solver, fx="2e4 N/m^3", fy="-1e4 N/m^3", delta="cosine4"):
@@ -34,7 +51,7 @@ def test_uniform_force_on_periodic_box_gives_F_t_over_rho(solver):
         np.testing.assert_allclose(u[c], F * t / 1000.0, rtol=1e-12, atol=1e-13)
 
 
-class SyntheticMarkers:
+class SyntheticMarkers(Structure):
     """Markers that carry fixed forces (a stand-in for a membrane in coupling tests)."""
 
     name = "synthetic"
@@ -83,10 +100,11 @@ ORDER = {"lbm": (1.8, 2.3), "fftns": (0.8, 1.2)}
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("case", ["poiseuille", "couette"])
 def test_channel_flow_observed_order(solver, case):
+    needs_walls(solver)
     tau = 4.03 if case == "poiseuille" else 1.0
     m = {"poiseuille": poiseuille, "couette": couette}[case]
     r = m.measure(m.Options(solver=solver, resolutions=(8, 16, 32), tau=tau, collision="bgk"))
-    lo, hi = ORDER[solver]
+    lo, hi = ORDER.get(solver, (0.8, 3.0))     # a solver not measured yet: at least first order
     assert lo <= r.observed_order <= hi, (r.errors, r.pairwise_orders)
 
 
@@ -94,6 +112,7 @@ def test_channel_flow_observed_order(solver, case):
 def test_walls_move_the_fluid_at_the_wall_velocity(solver):
     """LBM: ghost rows make the interpolated velocity at the wall equal the wall's. FFT: the
     tethered wall markers move with the wall velocity (slip velocity ~ 0 at steady state)."""
+    needs_walls(solver)
     scene = ibframe.load_scene({
         "name": "c", "solver": solver,
         "domain": {"length": "8 um", "width": "16 um", "h": "1 um"},
@@ -103,7 +122,7 @@ def test_walls_move_the_fluid_at_the_wall_velocity(solver):
     })
     sim = ibframe.build(scene)
     sim.run(progress=False, output=False)
-    if solver == "lbm":
+    if not sim.solver.wall_markers():             # walls of its own (the LBM's ghost rows)
         X = np.array([[1e-6, 0.0], [5e-6, 16e-6]])
         sim.solver.step()
         U = sim.coupling.interpolate(sim.solver.velocity(), X)

@@ -103,7 +103,8 @@ class FFTNSSolver(FluidSolver):
         self.step_count = 0
         periodic = c.walls.periodic_y
         self.ib_grid = IBGrid(nx=c.nx, ny=c.ny_box, h=c.h, x0=0.5 * c.h,
-                              y0=(0.5 - c.gap_rows) * c.h, periodic_y=True, pad=c.gap_rows)
+                              y0=(0.5 - c.gap_rows) * c.h, periodic_y=True,
+                              outside_rows=c.gap_rows)
         self._rows = slice(c.gap_rows, c.gap_rows + c.ny)
         self.fft = FFT2(2, c.ny_box, c.nx, backend=c.fft_backend, threads=c.threads,
                         effort=c.planning)

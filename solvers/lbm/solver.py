@@ -149,7 +149,8 @@ class LBMSolver(FluidSolver):
         periodic = config.walls.periodic_y
         self.goff = 0 if periodic else config.ghost
         self.ib_grid = IBGrid(nx=nx, ny=ny + 2 * self.goff, h=u.h, x0=0.5 * u.h,
-                              y0=(0.5 - self.goff) * u.h, periodic_y=periodic, pad=self.goff)
+                              y0=(0.5 - self.goff) * u.h, periodic_y=periodic,
+                              outside_rows=self.goff)
         self._f = np.zeros((9, ny, _kernels.padded_nx(nx)), dtype=self.dtype)
         self._parity = 0
         # the IB force density [N/m^3] of the last step: the caller's array (the coupling's

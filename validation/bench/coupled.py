@@ -111,7 +111,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
         # same (the reset itself is not timed)
         st.X[...] = X0
         clock.start()
-        scheme.step(S, C, st)   # TODO(model-callbacks): every timed loop below calls this
+        scheme.step(S, C, st)   # the bare scheme: its phases are timed through scheme.timer
 
     scheme.timer = clock
     try:
@@ -160,7 +160,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
              "interpolate_bare": _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k),
              "clear": _median_time(lambda: _kernels.probe_clear(buf), k)}
     ib = sum(split[p] for p in IB_PHASES)
-    return {"case": "coupled", "solver": solver, "grid": [g.nx, g.ny - 2 * g.pad],
+    return {"case": "coupled", "solver": solver, "grid": [g.nx, g.interior.stop - g.interior.start],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
             "threads": nthreads, "steps": steps, "blocks": len(per_block),
             "seconds_per_step": total,

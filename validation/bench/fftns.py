@@ -53,21 +53,16 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
                    "numba_threads": int(numba.get_num_threads())}
     assert sim.solver.ib_grid.ny == size and sim.solver.ib_grid.nx == size
     n_markers = sim.structures.n_markers
-    # TODO(model-callbacks)
-    for _ in range(10):  # warm up (compilation, FFTW wisdom)
-        sim.scheme.step(sim.solver, sim.coupling, sim.structures)
+    # timed loops step the model directly: a benchmark times steps, not a run's callbacks
+    sim.model.step(10)  # warm up (compilation, FFTW wisdom)
     if steps is None:
         t0 = time.perf_counter()
-        # TODO(model-callbacks)
-        for _ in range(10):
-            sim.scheme.step(sim.solver, sim.coupling, sim.structures)
+        sim.model.step(10)
         per = (time.perf_counter() - t0) / 10
         steps = max(20, int(3.0 / max(per, 1e-6)))
     # time the whole coupled step, then its parts on the same state
     t0 = time.perf_counter()
-    # TODO(model-callbacks)
-    for _ in range(steps):
-        sim.scheme.step(sim.solver, sim.coupling, sim.structures)
+    sim.model.step(steps)
     total = (time.perf_counter() - t0) / steps
     X = sim.structures.X
     k = max(5, steps // 4)

@@ -10,7 +10,7 @@ import math
 import time
 
 from ibframe.scene import load_scene
-from ibframe.simulation import build
+from ibframe.simulation import TimeInterval, build
 
 from ..base import Case, Integers, Real, SchemeNames, SolverName, Time, all_schemes, options
 from ._common import DENSITY, VISCOSITY, convergence_figure, observed_orders
@@ -81,11 +81,10 @@ def run(o: Options) -> dict:
             d0 = sim.cells.diagnostics(sim.structures.X)
             t0 = time.perf_counter()
             hist = [(0.0, float(d0["axis_ratio"][0]))]
-            # TODO(model-callbacks)
-            for _ in range(10):
-                sim.run(duration=t_end / 10, progress=False, output=False)
-                hist.append((sim.solver.t, float(sim.cells.diagnostics(sim.structures.X)
-                                                 ["axis_ratio"][0])))
+            sim.add_callback(lambda s: hist.append(
+                (s.solver.t, float(s.cells.diagnostics(s.structures.X)["axis_ratio"][0]))),
+                TimeInterval(t_end / 10), "axis_ratio_history")
+            sim.run(until=t_end, progress=False, output=False)
             walls.append(time.perf_counter() - t0)
             history.append(hist)
             d1 = sim.cells.diagnostics(sim.structures.X)

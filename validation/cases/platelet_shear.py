@@ -12,7 +12,7 @@ import numpy as np
 
 from ibframe.errors import IbframeWarning
 from ibframe.scene import load_scene
-from ibframe.simulation import build
+from ibframe.simulation import TimeInterval, build
 
 from ..base import Case, Reals, SolverName, Time, options
 from ._common import SEED_H, shear_cell_scene
@@ -44,20 +44,23 @@ def run(o: Options) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IbframeWarning)
             sim = build(load_scene(raw))
-        dev, ar = 0.0, 0.0
-        t0 = time.perf_counter()
-        # TODO(model-callbacks)
-        for _ in range(20):
-            sim.run(duration=t_end / 20, progress=False, output=False)
-            X = sim.cells.unwrapped(sim.structures.X, 0)
-            d = sim.cells.diagnostics(sim.structures.X)
+        seen = []           # (radial deviation, axis ratio - 1) every t_end / 20
+
+        def shape(s):
+            X = s.cells.unwrapped(s.structures.X, 0)
             r = np.hypot(X[:, 0] - X[:, 0].mean(), X[:, 1] - X[:, 1].mean())
-            dev = max(dev, float(np.max(np.abs(r / r.mean() - 1))))
-            ar = max(ar, float(d["axis_ratio"][0] - 1))
+            seen.append((float(np.max(np.abs(r / r.mean() - 1))),
+                         float(s.cells.diagnostics(s.structures.X)["axis_ratio"][0] - 1)))
+
+        sim.add_callback(shape, TimeInterval(t_end / 20))
+        t0 = time.perf_counter()
+        sim.run(until=t_end, progress=False, output=False)
+        dev = max(0.0, max(v[0] for v in seen))
+        ar = max(0.0, max(v[1] for v in seen))
         rows.append({"shear_rate_1_s": g, "max_radial_deviation": dev,
                      "max_axis_ratio_minus_1": ar,
-                     "final_radial_deviation": float(np.max(np.abs(r / r.mean() - 1))),
-                     "final_axis_ratio_minus_1": float(d["axis_ratio"][0] - 1),
+                     "final_radial_deviation": seen[-1][0],
+                     "final_axis_ratio_minus_1": seen[-1][1],
                      "capillary_number": 1.2e-3 * g * 1e-6 / 1e-4, "below_1_percent": bool(dev < 0.01),
                      "wall_seconds": time.perf_counter() - t0, "steps": sim.solver.step_count})
     return {"case": "platelet-shear", "solver": solver, "h_m": SEED_H, "dt_s": dt,

@@ -10,9 +10,9 @@ import warnings
 
 import numpy as np
 
-from ibframe.errors import IbframeWarning
+from ibframe.errors import IbframeWarning, SimulationError
 from ibframe.scene import load_scene
-from ibframe.simulation import build
+from ibframe.simulation import IterationInterval, build
 
 from ..base import Case, Choice, Integer, Integers, Reals, options
 from ..plots import plot_tether_stability
@@ -55,15 +55,19 @@ def tether_run_is_stable(n, dt, stiffness, steps=1500, solver="fftns") -> bool:
         warnings.simplefilter("ignore", IbframeWarning)  # probing past the limit on purpose
         sim = build(tether_scene(n, dt, steps, stiffness, solver))
     h = sim.solver.ib_grid.h
+
+    def check(s):
+        d = _wall_displacement(s)
+        if not (np.isfinite(d) and d < 0.5 * h):
+            s.stop("a wall marker left its target by h/2 or more")
+
+    sim.add_callback(check, IterationInterval(50))
     with np.errstate(all="ignore"):
-        # TODO(model-callbacks)
-        for i in range(steps):
-            sim.scheme.step(sim.solver, sim.coupling, sim.structures)
-            if i % 50 == 49:
-                d = _wall_displacement(sim)
-                if not (np.isfinite(d) and d < 0.5 * h):
-                    return False
-    return True
+        try:
+            res = sim.run(progress=False, output=False)
+        except SimulationError:          # the guard saw non-finite markers or fluid first
+            return False
+    return res.stopped is None
 
 
 def largest_stable_dt(n, stiffness, lo=1e-10, hi=1e-4, iterations=14, solver="fftns",
