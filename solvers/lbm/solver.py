@@ -184,7 +184,7 @@ class LBMSolver(FluidSolver):
                              nu=scene.fluid.viscosity / scene.fluid.density)
         from ibframe.resources import check_memory
         o = scene.solver_options
-        ghost = int(math.ceil(get_delta(scene.ib.delta).support / 2))  # TODO: delta property
+        ghost = get_delta(scene.ib.delta).wall_rows
         item = 4 if o.precision == "float32" else 8
         nodes = (ny + 2 * ghost) * _kernels.padded_nx(nx)
         # populations (9), the solver's force copy, velocity (2 + 2) and density (1), the
