@@ -10,7 +10,8 @@ A kernel is defined once, here, by :func:`register_delta`:
 
 * ``phi(r)``: the formula, a scalar function of a float written with :mod:`math` (plain Python
   that numba can also compile). :meth:`DeltaKernel.phi` evaluates it on numpy arrays (tests,
-  references); the compiled stencil of :mod:`ibframe._kernels` inlines it.
+  references); the compiled stencil of :mod:`ibframe._kernels` evaluates it through
+  ``weights``.
 * ``weights(t)`` (optional): the whole stencil at once, ``(phi(t), phi(t - 1), ...,
   phi(t - support + 1))`` for the offset ``t = s - first`` of a marker at index coordinate ``s``
   from its first stencil node ``first = floor(s - support/2) + 1``, so ``t`` lies in
@@ -20,10 +21,10 @@ A kernel is defined once, here, by :func:`register_delta`:
   helper with no allocation and no reference counting, which in a marker loop cost more than the
   arithmetic.
 
-The compiled kernels specialise on these two functions, so adding a kernel is one
-``@register_delta`` function (here or anywhere before the coupling is built). The tests
+The compiled stencil specialises on ``weights`` (one compilation per kernel), so adding a kernel
+is one ``@register_delta`` function (here, or anywhere before the coupling is built). The tests
 (``tests/test_delta.py``, ``tests/test_spread_interp.py``) are parametrised over
-:data:`DELTA_KERNELS`.
+:data:`DELTA_KERNELS`, and also register kernels of their own.
 
 All registered kernels satisfy the zeroth-moment condition ``sum_i phi(i - r0) = 1`` for every
 shift ``r0`` and hence integrate to one. Measured discrete moment properties (shift ``r0``
