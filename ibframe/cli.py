@@ -47,10 +47,9 @@ def _cmd_run(args) -> int:
         print(f"ibframe: relative L2 error of the velocity profile against {what}: "
               f"{res.profile_error:.3g}")
     for name, rep in (res.structures or {}).items():
-        if "max_displacement_m" in rep:
-            print(f"ibframe: {name}: largest marker displacement from its target "
-                  f"{rep['max_displacement_m']:.3g} m, slip velocity "
-                  f"{rep.get('max_slip_velocity_m_s', float('nan')):.3g} m/s")
+        items = ", ".join(f"{k} = {v:.3g}" if isinstance(v, float) else f"{k} = {v}"
+                          for k, v in rep.items())
+        print(f"ibframe: {name}: {items}")
     print(f"ibframe: wrote {res.h5_path}")
     if res.profile_png is not None:
         print(f"ibframe: wrote {res.profile_png}")
@@ -59,13 +58,13 @@ def _cmd_run(args) -> int:
 
 def _flag_values(tokens, where: str) -> dict:
     """``--name value`` / ``--name=value`` pairs -> {name: value}, '-' in a name read as '_';
-    ``-h`` / ``--help`` -> {'help': True}. Errors are one line starting with ``where``."""
+    ``-h`` / ``--help`` -> {'help': True}, ``--list`` -> {'list': True}. Errors are one line starting with ``where``."""
     out = {}
     i = 0
     while i < len(tokens):
         tok = tokens[i]
-        if tok in ("-h", "--help"):
-            out["help"] = True
+        if tok in ("-h", "--help", "--list"):
+            out["list" if tok == "--list" else "help"] = True
             i += 1
             continue
         if not tok.startswith("--") or len(tok) == 2:
@@ -130,6 +129,8 @@ def _cmd_validate(args) -> int:
     case = _lookup_app(CASES, args.case, "validate", "case")
     where = f"validate {args.case}"
     values = _flag_values(args.options, where)
+    if values.pop("list", False):
+        return _print_list(CASES)
     if values.pop("help", False):
         print(f"usage: ibframe validate {args.case} [--json PATH] [--png PATH] [--OPTION VALUE ...]"
               f"\n{case.description}\noptions of this case:")
@@ -160,6 +161,8 @@ def _cmd_bench(args) -> int:
     bench = _lookup_app(BENCHMARKS, args.name, "bench", "benchmark")
     where = f"bench {args.name}"
     values = _flag_values(args.options, where)
+    if values.pop("list", False):
+        return _print_list(BENCHMARKS)
     if values.pop("help", False):
         print(f"usage: ibframe bench {args.name} [--json PATH] [--OPTION VALUE ...]"
               f"\n{bench.description}\noptions of this benchmark:")

@@ -73,37 +73,3 @@ class IBGrid:
     def zeros(self, ncomp: int = 2, dtype=np.float64) -> np.ndarray:
         """A zero field on this grid, shape (ncomp, ny, nx)."""
         return np.zeros((ncomp, self.ny, self.nx), dtype=dtype)
-
-
-def fill_ghosts_odd(u: np.ndarray, ghost: int, wall_bottom, wall_top) -> None:
-    """Fill ghost rows by odd reflection across the walls (Crowl & Fogelson 2010, section 2.4).
-
-    The wall lies half a spacing below the first interior row (halfway bounce-back). Ghost row
-    ``g - 1 - k`` is the image of interior row ``g + k``: ``u_ghost = 2 U_wall - u_image``, so an
-    interpolated velocity tends to the wall's velocity at the wall (exactly, for a symmetric kernel
-    whose weights sum to one).
-
-    Parameters
-    ----------
-    u : (ncomp, ny, nx) array, modified in place; rows ``[0, ghost)`` and ``[ny-ghost, ny)`` are ghosts.
-    ghost : number of ghost rows per side.
-    wall_bottom, wall_top : sequences of ncomp wall velocity components [m/s].
-    """
-    if ghost == 0:
-        return
-    ny = u.shape[1]
-    if ny >= 3 * ghost:
-        # at least `ghost` interior rows: every image row is interior, so each side is one call
-        w = np.empty((u.shape[0], 1, 1), dtype=u.dtype)     # 2 U_wall in u's precision, as
-        w[:, 0, 0] = [2.0 * float(v) for v in wall_bottom]  # the row-by-row form rounds it
-        np.subtract(w, u[:, ghost:2 * ghost][:, ::-1], out=u[:, :ghost])
-        w[:, 0, 0] = [2.0 * float(v) for v in wall_top]
-        np.subtract(w, u[:, ny - 2 * ghost:ny - ghost][:, ::-1], out=u[:, ny - ghost:])
-        return
-    # a channel thinner than the ghost rows: images of ghost rows, filled row by row, sides
-    # alternating (the outer rows then reflect the freshly filled inner ones)
-    for c in range(u.shape[0]):
-        ub, ut = float(wall_bottom[c]), float(wall_top[c])
-        for k in range(ghost):
-            u[c, ghost - 1 - k, :] = 2.0 * ub - u[c, ghost + k, :]
-            u[c, ny - ghost + k, :] = 2.0 * ut - u[c, ny - ghost - 1 - k, :]

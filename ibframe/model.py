@@ -16,7 +16,7 @@ import warnings as _warnings
 import numpy as np
 
 from .coupling import IBCoupling
-from .errors import IbframeWarning, SimulationError
+from .errors import IbframeWarning, SceneError, SimulationError
 from .flow import analytic_ux
 from .registry import get_solver, get_structure
 from .scene import Scene, grid_shape as scene_grid_shape
@@ -50,7 +50,11 @@ class Model:
     def __init__(self, scene: Scene, structures: "StructureSet | None" = None):
         self.scene = scene
         self.threads = set_threads(scene.machine.threads)
-        self.solver = get_solver(scene.solver).from_scene(scene)
+        solver_cls = get_solver(scene.solver)
+        if scene.domain.y_boundary == "walls" and not solver_cls.supports_walls:
+            raise SceneError(f"domain.y_boundary = 'walls': the solver '{scene.solver}' has no "
+                             "walls; use y_boundary = 'periodic' or another solver")
+        self.solver = solver_cls.from_scene(scene)
         self.warnings = list(self.solver.warnings())
         if self.solver.numba_threads is not None:
             set_threads(self.solver.numba_threads)
@@ -71,11 +75,7 @@ class Model:
         if scene.cells:
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h, walls, ny_ * g.h)
             self.structures.add([self.cells])
-            self.warnings += self._membrane_dt_warnings()
-            coarse = [i for i, c in enumerate(scene.cells) if c.marker_spacing > 0.5]
-            if coarse:
-                self.warnings.append(f"cells{coarse}: marker_spacing above h/2: cells may leak "
-                                     "or interpenetrate (Crowl & Fogelson 2010, section 2.2)")
+            self.warnings += self._membrane_dt_warnings() + self.cells.warnings()
         # solvers on a periodic box ask for walls made of tethered IB points (built here, through
         # the registry, so the core never imports the structures package)
         wall_specs = self.solver.wall_markers()

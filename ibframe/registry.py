@@ -23,6 +23,7 @@ case also ``summary(result) -> list[str]`` and ``figure(result, png_path) -> lis
 """
 from __future__ import annotations
 
+import functools
 from importlib import metadata
 
 from .errors import IbframeError, SceneError
@@ -41,7 +42,10 @@ class RegistryError(IbframeError, LookupError):
     """No object of that name in the group (message: one line with the names available)."""
 
 
+@functools.lru_cache(maxsize=None)
 def _entry_points(group: str) -> dict[str, metadata.EntryPoint]:
+    """The group's declared entry points (read once per process: they change only when the
+    package is installed again)."""
     return {ep.name: ep for ep in metadata.entry_points(group=group)}
 
 

@@ -29,10 +29,10 @@ from .units import DIMENSIONS, UnitError, parse_quantity
 
 _CONFIG = ConfigDict(extra="forbid", use_attribute_docstrings=True, strict=False)
 
-#: True while the loader validates a scene read from a file or a dict: dimensional values must
-#: carry their unit there (bare numbers are SI only for Python callers, see :func:`Quantity`)
 _SCHEME_ALIASES = {"seed": "explicit"}  # former scheme names still read from old scene files
 
+#: True while the loader validates a scene read from a file or a dict: dimensional values must
+#: carry their unit there (bare numbers are SI only for Python callers, see :func:`Quantity`)
 _UNITS_REQUIRED = contextvars.ContextVar("ibframe_units_required", default=False)
 
 
@@ -41,8 +41,6 @@ def scene_dataclass(cls):
     rejected, a docstring under each field). Solvers declare their options with it."""
     return _pyd_dataclass(frozen=True, config=_CONFIG)(cls)
 
-
-_scene_dataclass = scene_dataclass
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,7 +113,7 @@ def Number(*, gt=None, ge=None, lt=None, le=None, integer=False):
 # The scene tree
 # ---------------------------------------------------------------------------------------------
 
-@_scene_dataclass
+@scene_dataclass
 class Domain:
     """The physical box: periodic in x; walls (or periodic) in y."""
 
@@ -129,7 +127,7 @@ class Domain:
     """'walls': no-slip walls at y = 0 and y = width; 'periodic': a fully periodic box."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Fluid:
     """A Newtonian fluid (Crowl & Fogelson's plasma)."""
 
@@ -139,7 +137,7 @@ class Fluid:
     """Mass density rho, e.g. '1 g/cm^3' (the default)."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Flow:
     """How the flow is driven. Exactly the keys of the chosen ``drive`` may be given."""
 
@@ -159,7 +157,7 @@ class Flow:
     """Uniform force density (fx, fy), e.g. ['1e3 N/m^3', '0 N/m^3']."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Time:
     """Time stepping."""
 
@@ -169,7 +167,7 @@ class Time:
     """Simulated time of a run, e.g. '5 ms'."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class IBOptions:
     """Immersed-boundary coupling options."""
 
@@ -187,7 +185,7 @@ class IBOptions:
     """Blow-up guard: stop when a cell's enclosed area changes by more than this fraction."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Output:
     """What a run writes."""
 
@@ -203,7 +201,7 @@ class Output:
     """Write a PNG of the x-averaged velocity profile (against the analytic one if known)."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Checkpoint:
     """Checkpoints of a run (for ``ibframe run SCENE --restart FILE``)."""
 
@@ -215,7 +213,7 @@ class Checkpoint:
     """How many of the newest checkpoints to keep."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Cell:
     """One immersed cell (an array of tables ``[[cells]]`` in the scene file).
 
@@ -250,7 +248,7 @@ class Cell:
     """Marker spacing in units of h; above 0.5 cells may leak (Crowl & Fogelson 2010), and a warning says so."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Packing:
     """Cells placed at random (``[packing]``), added to the ``[[cells]]`` listed by hand.
 
@@ -273,7 +271,7 @@ class Packing:
     """Tries per cell before the packing gives up with an error naming the cell."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Machine:
     """Machine settings, kept apart from the physics. A solver may add keys of its own to this
     table (its ``machine_options`` dataclass, e.g. the FFT solver's ``fft_backend``)."""
@@ -282,7 +280,7 @@ class Machine:
     """Threads of the compiled kernels and of the solvers' own libraries (0: all cores)."""
 
 
-@_scene_dataclass
+@scene_dataclass
 class Scene:
     """A complete scene. ``solver`` picks the fluid solver by its registry name."""
 
@@ -312,6 +310,23 @@ class Scene:
     """Solver-specific ``[machine]`` keys, ``(solver name, machine options)`` pairs (the
     dataclass a solver registers as its ``machine_options``). Filled by the loader."""
 
+    def __post_init__(self):
+        # one normal form (sorted by solver, the chosen solver's tables always present, each of
+        # its solver's class), however the scene was made: equal scenes compare equal
+        for field, which in (("solver_sections", "options"),
+                             ("machine_sections", "machine_options")):
+            given = dict(getattr(self, field))
+            for name, opts in given.items():
+                cls = _section_class(name, which)
+                if cls is None or not isinstance(opts, cls):
+                    raise SceneError(f"{name}: {field} holds a {type(opts).__name__}; the solver "
+                                     f"'{name}' takes {getattr(cls, '__name__', 'none')}")
+            if self.solver not in given:
+                default = _default_section(self.solver, which)
+                if default is not None:
+                    given[self.solver] = default
+            object.__setattr__(self, field, tuple(sorted(given.items())))
+
     def options_for(self, solver: str):
         """The options of ``solver`` (its ``[name]`` table; defaults when not given), or None
         for a solver that declares none."""
@@ -338,10 +353,15 @@ class Scene:
         return self.machine_options_for(self.solver)
 
 
-def _default_section(solver: str, which: str):
+def _section_class(solver: str, which: str):
+    """The options (``which = 'options'``) or machine-options class the solver registers."""
     from .registry import get_solver
     cls = get_solver(solver)
-    cls = cls.options if which == "options" else cls.machine_options
+    return cls.options if which == "options" else cls.machine_options
+
+
+def _default_section(solver: str, which: str):
+    cls = _section_class(solver, which)
     return None if cls is None else cls()
 
 

@@ -2,13 +2,14 @@
 
 A :class:`Simulation` advances a :class:`ibframe.model.Model` and calls callbacks on three kinds
 of schedule (the idea of Oceananigans.jl's simulations): every n steps
-(:class:`IterationInterval`), every interval of simulated time (:class:`TimeInterval`, at the
-step nearest each multiple), and every interval of wall-clock time (:class:`WallTimeInterval`,
-checked between chunks of steps). A run's own work is made of the same callbacks, added for the
-run from the scene: the blow-up guard (``ib.guard_interval``), output frames
-(``output.interval``), checkpoints (``checkpoint.interval`` / ``wall_interval``), the progress
-bar, and the profile figure at the end. User callbacks (``add_callback``) run after them, and may
-end the run early with :meth:`Simulation.stop`.
+(:class:`IterationInterval`), every interval of simulated time (:class:`TimeInterval`: at the
+steps that are multiples of round(interval / dt)), and every interval of wall-clock time
+(:class:`WallTimeInterval`, checked between chunks of steps). A run's own work is made of the
+same callbacks, added for the run from the scene: the blow-up guard (``ib.guard_interval``, and
+before every frame and checkpoint, so that nothing is saved of a state the guard rejects),
+output frames (``output.interval``), checkpoints (``checkpoint.interval`` / ``wall_interval``)
+and the progress bar. User callbacks (``add_callback``) run after them, and may end the run early
+with :meth:`Simulation.stop`. The profile figure is drawn once, at the end.
 
     sim = ibframe.build(scene)
     angles = []
@@ -28,6 +29,7 @@ import numpy as np
 
 from .errors import SceneError, SimulationError
 from .model import Model
+from .registry import available_solvers
 from .scene import Scene, scene_from_dict, scene_to_json
 from .structure import StructureSet
 
@@ -144,9 +146,15 @@ class Simulation:
     """
 
     def __init__(self, model: "Model | Scene", structures: "StructureSet | None" = None):
+        if isinstance(model, Model) and structures is not None:
+            raise ValueError("Simulation(model, structures): a Model has its structures already "
+                             "(give them to Model(scene, structures))")
         self.model = model if isinstance(model, Model) else Model(model, structures)
         self.callbacks: dict[str, Callback] = {}
         self._stop_reason = None
+        self._guarded_step = -1      # the step the guard last passed (guarded once per step)
+        self._checkpointed_step = -1
+        self._output = None          # (HDF5 path, frames) this simulation has written
 
     # -- the model's parts -----------------------------------------------------------------
     scene = property(lambda self: self.model.scene)
@@ -235,7 +243,6 @@ class Simulation:
             for k in ("output", "machine", "checkpoint"):
                 d.pop(k, None)
             # only the chosen solver's table matters (older files list every solver's)
-            from .registry import available_solvers
             for name in available_solvers():
                 if name != d.get("solver"):
                     d.pop(name, None)
@@ -270,6 +277,8 @@ class Simulation:
 
         if duration is not None and until is not None:
             raise ValueError("run(): give duration or until, not both")
+        if duration is not None and not duration > 0:
+            raise ValueError(f"run(): duration must be > 0 s, got {duration!r}")
         sc = self.scene
         dt = self.solver.dt
         frames0 = 0
@@ -289,6 +298,9 @@ class Simulation:
             from .io import OutputWriter
             if restart is not None and h5_path.exists():
                 writer = OutputWriter.reopen(h5_path, frames0)
+            elif (self._output is not None and self._output[0] == h5_path
+                  and h5_path.exists() and self.solver.step_count > 0):
+                writer = OutputWriter.reopen(h5_path, self._output[1])   # a run in slices
             else:
                 writer = OutputWriter(h5_path, scene_to_json(sc), self.solver.name,
                                       self.solver.report(), g.x, g.y[g.interior],
@@ -300,12 +312,13 @@ class Simulation:
             from tqdm import tqdm
             bar = tqdm(total=n_steps, unit="step", desc=sc.name, dynamic_ncols=True,
                        mininterval=0.5)
+        start_step = self.solver.step_count
         signals = []
         handlers = {}
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, lambda s, f: signals.append(s))
-        own = self._run_callbacks(writer, directory, output)
+        own = self._run_callbacks(writer, directory, output, bar, start_step)
         user = list(self.callbacks.values())
         t0 = _time.perf_counter()
         for cb in own + user:
@@ -324,20 +337,21 @@ class Simulation:
                         chunk = min(chunk, k - sc_ % k)
                 self.model.step(chunk)
                 done += chunk
-                if bar is not None:
-                    bar.update(chunk)
                 last = done == n_steps
                 now = _time.perf_counter()
                 fired = set()
+                guard, frames = own[0], own[1]
                 for cb in own + user:
                     # the guard and a frame also at the end; the run's callbacks first
-                    if cb.due(self.solver.step_count, dt, now) or (last and cb in own[:2]):
+                    if cb.due(self.solver.step_count, dt, now) or (
+                            last and (cb is guard or cb is frames)):
                         cb.func(self)
                         cb._last_wall = _time.perf_counter()
                         fired.add(id(cb))
-                if self._stop_reason is not None and id(own[1]) not in fired:
-                    own[1].func(self)          # the last frame of a run a callback ended
-                if signals and done < n_steps and self._stop_reason is None:
+                if self._stop_reason is not None and id(frames) not in fired:
+                    frames.func(self)          # the last frame of a run a callback ended
+                if signals and done < n_steps:
+                    self._guard()
                     p = self.checkpoint(directory, writer.n_frames if writer is not None else 0)
                     raise Interrupted(
                         f"interrupted at step {self.solver.step_count}, t = {self.solver.t:.6g} s; "
@@ -347,12 +361,14 @@ class Simulation:
             for sig, hd in handlers.items():
                 signal.signal(sig, hd)
             if bar is not None:
+                bar.update(self.solver.step_count - start_step - bar.n)
                 bar.close()
             wall = _time.perf_counter() - t0
             struct_reports = self.structures.reports(self.solver.t) if len(self.structures) else {}
             if writer is not None:
                 writer.set_attr("wall_seconds", wall)
                 writer.set_attr("structure_reports", json.dumps(struct_reports, default=float))
+                self._output = (h5_path, writer.n_frames)
                 writer.close()
         steps = self.solver.step_count - start
         err = self.profile_error()
@@ -375,15 +391,21 @@ class Simulation:
                                   "non-finite fluid velocity (the run became unstable)")
         return fld
 
-    def _run_callbacks(self, writer, directory, output: bool) -> list[Callback]:
+    def _guard(self) -> None:
+        """The model's guard, once per step (frames and checkpoints call it first)."""
+        if self._guarded_step != self.solver.step_count:
+            self.model.guard()
+            self._guarded_step = self.solver.step_count
+
+    def _run_callbacks(self, writer, directory, output: bool, bar, start_step: int):
         """The run's own callbacks, in the order they act at a step: guard, frame (these two
-        first: they also act at the end of a run), checkpoints."""
+        first: they also act at the end of a run), checkpoints, progress bar."""
         sc = self.scene
-        cbs = [Callback(lambda s: s.model.guard(), IterationInterval(sc.ib.guard_interval),
-                        "guard")]
+        cbs = [Callback(lambda s: s._guard(), IterationInterval(sc.ib.guard_interval), "guard")]
         interval = sc.output.interval if sc.output.interval is not None else sc.time.duration / 10
 
         def frame(s):
+            s._guard()
             fld = s._checked_fields()
             if writer is not None:
                 s._write(writer, fld)
@@ -392,12 +414,22 @@ class Simulation:
         ck = sc.checkpoint
         if output:
             def checkpoint(s):
+                if s._checkpointed_step == s.solver.step_count:
+                    return                  # both schedules at one step: one checkpoint
+                s._guard()
                 s.checkpoint(directory, writer.n_frames if writer is not None else 0)
+                s._checkpointed_step = s.solver.step_count
+                for cb in cbs:              # any checkpoint restarts the wall-time clock
+                    if cb.name == "wall_checkpoints":
+                        cb._last_wall = _time.perf_counter()
             if ck.interval:
                 cbs.append(Callback(checkpoint, TimeInterval(ck.interval), "checkpoints"))
             if ck.wall_interval:
                 cbs.append(Callback(checkpoint, WallTimeInterval(ck.wall_interval),
                                     "wall_checkpoints"))
+        if bar is not None:
+            cbs.append(Callback(lambda s: bar.update(s.solver.step_count - start_step - bar.n),
+                                WallTimeInterval(0.1), "progress"))
         return cbs
 
 

@@ -57,6 +57,10 @@ class Structure:
         """Per-body arrays worth saving with every output frame (name -> (n_bodies, ...))."""
         return {}
 
+    def warnings(self) -> "list[str]":
+        """One-line warnings about the set-up (e.g. markers too far apart to hold the fluid)."""
+        return []
+
     def stable_dt(self, scale: float) -> "tuple[float, int] | None":
         """(estimated largest stable dt [s] of an explicit IB step, the body that sets it), given
         the fluid solver's ``scale = c mu h`` [N s / m] (c from

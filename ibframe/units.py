@@ -7,7 +7,7 @@ is ever evaluated as Python.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+import numbers
 
 import pint
 
@@ -26,11 +26,6 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "tension": ("N/m", "6e-3 dyn/cm"),
     "bending_modulus": ("N*m", "2e-12 dyn*cm"),
 }
-
-
-@lru_cache(maxsize=None)
-def _dimensionality(dim: str):
-    return ureg.Quantity(1.0, DIMENSIONS[dim][0]).dimensionality
 
 
 class UnitError(ValueError):
@@ -59,8 +54,8 @@ def parse_quantity(value, dim: str, bare_si: bool = False) -> float:
     si, example = DIMENSIONS[dim]
     pretty = dim.replace("_", " ")
     if isinstance(value, pint.Quantity):
-        return _to_si(ureg.Quantity(value.magnitude, str(value.units)), str(value), dim)
-    if bare_si and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return _to_si(value, str(value), dim)    # converted in the caller's own registry
+    if bare_si and isinstance(value, numbers.Real) and not isinstance(value, bool):
         if not math.isfinite(float(value)):
             raise UnitError(f"'{value}' is not a finite number")
         return float(value)
@@ -82,10 +77,13 @@ def _to_si(q, value, dim: str) -> float:
     pretty = dim.replace("_", " ")
     if q.dimensionless:
         raise UnitError(f"missing unit: write the {pretty} with its unit, e.g. '{example}'")
-    if q.dimensionality != _dimensionality(dim):
+    try:
+        mag = float(q.to(si).magnitude)
+    except pint.DimensionalityError:
         raise UnitError(f"wrong unit: '{value}' is not a {pretty} (expected units like "
-                        f"{si}, e.g. '{example}')")
-    mag = float(q.to(si).magnitude)
+                        f"{si}, e.g. '{example}')") from None
+    except (TypeError, ValueError):
+        raise UnitError(f"'{value}': expected one number with a unit") from None
     if not math.isfinite(mag):
         raise UnitError(f"'{value}' is not a finite number")
     return mag

@@ -7,7 +7,7 @@ import numpy as np
 
 from ibframe.errors import SceneError
 
-from .membrane import PLATELET_DEFAULTS, RBC_DEFAULTS, CellParams, MembraneSet
+from .membrane import PLATELET_DEFAULTS, RBC_DEFAULTS, TENSION_LAWS, CellParams, MembraneSet
 from .shapes import ellipse_curve, self_intersects, _resample_closed, place, signed_area
 
 
@@ -29,12 +29,9 @@ def cell_params(scene, h: float) -> list[CellParams]:
             v = getattr(c, key)
             if v is not None:
                 d[key] = v
-        if d["tension_law"] == "skalak" and not d.get("shear_modulus", 0) > 0 \
-                and not d.get("area_modulus", 0) > 0:
-            raise CellError(f"{_label(i, c)}: cells[{i}].shear_modulus / area_modulus: the Skalak "
-                            "law needs G > 0 or K > 0")
-        if d["tension_law"] == "hookean" and not d.get("stiffness", 0) > 0:
-            raise CellError(f"{_label(i, c)}: cells[{i}].stiffness: the Hookean law needs S > 0")
+        missing = TENSION_LAWS[d["tension_law"]].check(d)
+        if missing:
+            raise CellError(f"{_label(i, c)}: cells[{i}].{missing}")
         if c.kind == "ellipse" and c.axes is None:
             raise CellError(f"{_label(i, c)}: cells[{i}].axes: an ellipse needs its semi-axes")
         out.append(CellParams(kind=c.kind, center=tuple(c.center), spacing=c.marker_spacing * h,
@@ -110,5 +107,8 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
                 if np.any(_inside(polys[i], Pj)) or np.any(_inside(Pj, polys[i])):
                     raise CellError(f"{_label(i, scene.cells[i])}: overlaps cells[{j}] "
                                     f"({scene.cells[j].kind}); move cells[{i}].center")
+    coarse = [i for i, c in enumerate(scene.cells) if c.marker_spacing > 0.5]
+    warn = ([f"cells{coarse}: marker_spacing above h/2: cells may leak or interpenetrate "
+             "(Crowl & Fogelson 2010, section 2.2)"] if coarse else [])
     return MembraneSet(params, Lx, initial=initial, max_stretch=scene.ib.max_stretch,
-                       max_area_change=scene.ib.max_area_change)
+                       max_area_change=scene.ib.max_area_change, warnings=warn)

@@ -28,6 +28,50 @@ PLATELET_DEFAULTS = dict(tension_law="hookean", stiffness=1e-1 * DYN_PER_CM,
 
 
 @dataclasses.dataclass(frozen=True)
+class TensionLaw:
+    """A membrane tension law, as the force kernel (:mod:`structures._kernels`) evaluates it:
+    T(lambda) per edge from two per-marker coefficients.
+
+    name : the scene's ``tension_law``. code : the kernel's branch. moduli : the CellParams
+    fields it reads, as (c1, c2) of the kernel (None: 0). symbols : their names in the paper.
+    citation : source of the law.
+    """
+
+    name: str
+    code: int
+    moduli: tuple
+    symbols: tuple
+    citation: str
+
+    def coefficients(self, c: "CellParams") -> tuple[float, float]:
+        """(c1, c2) of the kernel for cell c [N/m]."""
+        return tuple(0.0 if m is None else getattr(c, m) for m in self.moduli)
+
+    def stiffness(self, c: "CellParams") -> float:
+        """Linearised stretching stiffness E [N/m] = dT/dlambda at lambda = 1 (both laws:
+        T ~ E (lambda - 1) for small stretch)."""
+        c1, c2 = self.coefficients(c)
+        return 2.0 * (c1 + 2.0 * c2) if self.code == 0 else 2.0 * c1
+
+    def check(self, moduli: dict) -> "str | None":
+        """What is missing for the law to give any tension (a key and why), or None."""
+        keys = [m for m in self.moduli if m is not None]
+        if not any(moduli.get(m, 0.0) > 0 for m in keys):
+            return (f"{' / '.join(keys)}: the {self.name.capitalize()} law needs "
+                    + " or ".join(f"{sym} > 0" for sym in self.symbols))
+        return None
+
+
+#: the tension laws, by the scene's name (Crowl & Fogelson 2010, eq. 12 and section 3.2)
+TENSION_LAWS = {
+    "skalak": TensionLaw("skalak", 0, ("shear_modulus", "area_modulus"), ("G", "K"),
+                         "Skalak et al. 1973, isotropic form: Crowl & Fogelson 2010, eq. 12"),
+    "hookean": TensionLaw("hookean", 1, ("stiffness", None), ("S",),
+                          "T = S (lambda^2 - 1): Crowl & Fogelson 2010, section 3.2"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
 class CellParams:
     """One cell: rest shape and moduli (SI).
 
@@ -74,13 +118,14 @@ class MembraneSet(Structure):
     cells : list of CellParams. Lx : periodic length in x [m].
     initial : optional list (per cell) of (N_i, 2) initial positions [m] (absolute).
     max_stretch, max_area_change : the blow-up guard's bounds (:meth:`guard`; the scene's
-        ib.max_stretch and ib.max_area_change).
+        ib.max_stretch and ib.max_area_change). warnings : set-up warnings (:meth:`warnings`).
     """
 
     name = "cells"
 
     def __init__(self, cells, Lx: float, initial=None, max_stretch: float = 3.0,
-                 max_area_change: float = 0.2):
+                 max_area_change: float = 0.2, warnings=()):
+        self._warnings = list(warnings)
         self.cells = list(cells)
         self.Lx = float(Lx)
         self.max_stretch = float(max_stretch)
@@ -99,10 +144,11 @@ class MembraneSet(Structure):
             L0.append(L)
             th0.append(_turning_angles(R))
             ell.append(0.5 * (L + np.roll(L, 1)))
-            skalak = c.tension_law == "skalak"
-            law.append(np.full(n, 0 if skalak else 1, dtype=np.int64))
-            c1.append(np.full(n, c.shear_modulus if skalak else c.stiffness))
-            c2.append(np.full(n, c.area_modulus if skalak else 0.0))
+            tl = TENSION_LAWS[c.tension_law]
+            k1, k2 = tl.coefficients(c)
+            law.append(np.full(n, tl.code, dtype=np.int64))
+            c1.append(np.full(n, k1))
+            c2.append(np.full(n, k2))
             EB.append(np.full(n, c.bending_modulus))
             if initial is not None and initial[i] is not None:
                 Xi = np.asarray(initial[i], dtype=float)
@@ -129,6 +175,9 @@ class MembraneSet(Structure):
     def body_offsets(self) -> np.ndarray:
         return self.offsets
 
+    def warnings(self) -> list[str]:
+        return list(self._warnings)
+
     def body_label(self, i: int) -> str:
         return f"cells[{i}] ({self.cells[i].kind})"
 
@@ -154,8 +203,7 @@ class MembraneSet(Structure):
         """(n_cells,) linearised stretching stiffness E [N/m] of each membrane: 2 (G + 2K) for
         the Skalak law (Crowl & Fogelson 2010, eq. 12, linearised about the rest length),
         2 S for the Hookean T = S (lambda^2 - 1)."""
-        return np.array([2 * (c.shear_modulus + 2 * c.area_modulus) if c.tension_law == "skalak"
-                         else 2 * c.stiffness for c in self.cells])
+        return np.array([TENSION_LAWS[c.tension_law].stiffness(c) for c in self.cells])
 
     def stable_dt(self, scale: float) -> "tuple[float, int] | None":
         """dt_max = c mu h / E of the stiffest cell (``scale`` = c mu h)."""

@@ -130,11 +130,11 @@ def test_float32_matches_float64():
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_fill_ghosts_odd_is_the_row_by_row_reflection(dtype):
-    """ibframe.grid.fill_ghosts_odd (one call per side when the channel has >= ghost interior
+    """solvers.lbm.solver.fill_ghosts_odd (one call per side when the channel has >= ghost interior
     rows) gives the same bits as the definition, ghost row g-1-k = 2 U_wall - row g+k filled row
     by row with the sides alternating -- also for channels thinner than the ghost rows (then
     the outer ghosts reflect inner ghosts) -- and pairs average to the wall velocity."""
-    from ibframe.grid import fill_ghosts_odd
+    from solvers.lbm.solver import fill_ghosts_odd
     rng = np.random.default_rng(3)
     wb, wt = (0.1, -0.2), (0.3, 0.05)
     for ghost in (1, 2, 3):
