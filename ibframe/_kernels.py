@@ -64,6 +64,12 @@ from numba import njit, prange
 from numba.extending import register_jitable
 
 from ._vec4 import axpy4x4, dot4x4, prefetch_rows4
+
+#: the first 16 hex digits of the SHA-256 of ibframe/_vec4.py. numba refreshes a cached kernel
+#: only when the kernel's own file changes, and the vector intrinsics are compiled into the
+#: kernels here: a test fails when _vec4.py changes and this line does not, and changing this
+#: line changes this file, so the kernels are compiled again
+VEC4_SHA256 = "d0088458d4ecaee0"
 from .delta import DeltaKernel
 
 __all__ = [

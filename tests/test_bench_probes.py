@@ -31,3 +31,17 @@ def test_probes_match_numpy():
         assert np.abs(U[k] - want).max() < 1e-14
     K.probe_clear(out)
     assert not out.any()
+
+
+def test_kernels_that_inline_the_vector_intrinsics_name_their_source():
+    """numba recompiles a cached kernel only when its own file changes: the kernels that inline
+    ibframe/_vec4.py carry its digest, so an edit there must touch them too (else they would
+    keep running the intrinsics as first compiled)."""
+    import hashlib
+    from pathlib import Path
+
+    import ibframe._kernels as core
+
+    src = Path(core.__file__).with_name("_vec4.py").read_bytes()
+    assert core.VEC4_SHA256 == hashlib.sha256(src).hexdigest()[:16], (
+        "ibframe/_vec4.py changed: update VEC4_SHA256 in ibframe/_kernels.py")

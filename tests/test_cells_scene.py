@@ -111,19 +111,19 @@ def test_schemes_run_on_both_solvers_and_conserve_momentum_balance(solver, schem
 
 def test_seed_dt_with_seed_rbc_warns_with_the_measured_limit():
     """The seed's RBC (K = 5e2 dyn/cm) at h = 1/7 um: explicit IB is stable only below
-    c mu h / E (c = 36.4 for the LBM with the seed's scheme, measured by
-    `ibframe validate stiff-membrane`); dt = 2e-8 s is 6.4x over, and the framework says so."""
+    c mu h / E (c = 37.5 for the LBM with the explicit scheme, measured by
+    `ibframe validate stiff-membrane`); dt = 2e-8 s is 6.2x over, and the framework says so."""
     from validation.cases.stiff_membrane import stiff_scene
-    with pytest.warns(ibframe.errors.IbframeWarning, match=r"cells\[0\] \(rbc\).*by 6.4x"):
+    with pytest.warns(ibframe.errors.IbframeWarning, match=r"cells\[0\] \(rbc\).*by 6.2x"):
         sim = ibframe.build(ibframe.load_scene(stiff_scene("lbm", "explicit", 2e-8, 10)))
     dt_max, who = sim.membrane_dt_limit()
-    assert dt_max == pytest.approx(3.12e-9, rel=0.01) and who == "cells[0] (rbc)"
+    assert dt_max == pytest.approx(3.22e-9, rel=0.01) and who == "cells[0] (rbc)"
 
 
 @pytest.mark.parametrize("factor,stable", [(0.8, True), (1.5, False)])
 def test_stiff_rbc_stability_limit_lbm(factor, stable):
     from validation.cases.stiff_membrane import stiff_run_is_stable
-    assert stiff_run_is_stable("lbm", "explicit", factor * 3.12e-9, steps=2000) is stable
+    assert stiff_run_is_stable("lbm", "explicit", factor * 3.22e-9, steps=2000) is stable
 
 
 def test_plot_command_draws_snapshots_and_gif(tmp_path):

@@ -27,7 +27,7 @@ from .options import LBMOptions
 
 #: largest stable dt of explicit IB with membranes = c mu h / E, c per IB scheme, measured by
 #: ``ibframe validate stiff-membrane --solver lbm`` (Crowl & Fogelson's RBC, h = 1/7 um, 1100 1/s)
-MEMBRANE_DT_COEFFICIENT = {"explicit": 36.4, "midpoint": 44.2}
+MEMBRANE_DT_COEFFICIENT = {"explicit": 37.5, "midpoint": 44.2}
 
 
 @dataclasses.dataclass(frozen=True)
