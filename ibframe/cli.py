@@ -119,25 +119,37 @@ def _write_json(result: dict, path: Path) -> str:
     return text
 
 
+def _app_and_options(group: str, args, name, command: str, what: str, usage: str):
+    """(the case / benchmark, its validated options, the --json and --png values), or None when
+    only a list or help was asked for (printed here)."""
+    if args.list:
+        _print_list(group)
+        return None
+    app = _lookup_app(group, name, command, what)
+    where = f"{command} {name}"
+    values = _flag_values(args.options, where)
+    if values.pop("list", False):
+        _print_list(group)
+        return None
+    if values.pop("help", False):
+        print(f"usage: ibframe {command} {name} {usage}\n{app.description}\noptions of this "
+              f"{what}:")
+        print("\n".join(app.usage()))
+        return None
+    paths = values.pop("json", None), values.pop("png", None)
+    return app, _app_options(app, values, where), paths
+
+
 def _cmd_validate(args) -> int:
     """Run a registered validation case: its options from the remaining ``--name value``
     arguments, its summary printed, its JSON and figures written."""
     from .registry import CASES
 
-    if args.list:
-        return _print_list(CASES)
-    case = _lookup_app(CASES, args.case, "validate", "case")
-    where = f"validate {args.case}"
-    values = _flag_values(args.options, where)
-    if values.pop("list", False):
-        return _print_list(CASES)
-    if values.pop("help", False):
-        print(f"usage: ibframe validate {args.case} [--json PATH] [--png PATH] [--OPTION VALUE ...]"
-              f"\n{case.description}\noptions of this case:")
-        print("\n".join(case.usage()))
+    got = _app_and_options(CASES, args, args.case, "validate", "case",
+                           "[--json PATH] [--png PATH] [--OPTION VALUE ...]")
+    if got is None:
         return 0
-    json_arg, png_arg = values.pop("json", None), values.pop("png", None)
-    opts = _app_options(case, values, where)
+    case, opts, (json_arg, png_arg) = got
     res = case.run(opts)
     for line in case.summary(res):
         print(line)
@@ -156,20 +168,14 @@ def _cmd_bench(args) -> int:
     the result printed as JSON (and written with ``--json PATH``)."""
     from .registry import BENCHMARKS
 
-    if args.list:
-        return _print_list(BENCHMARKS)
-    bench = _lookup_app(BENCHMARKS, args.name, "bench", "benchmark")
-    where = f"bench {args.name}"
-    values = _flag_values(args.options, where)
-    if values.pop("list", False):
-        return _print_list(BENCHMARKS)
-    if values.pop("help", False):
-        print(f"usage: ibframe bench {args.name} [--json PATH] [--OPTION VALUE ...]"
-              f"\n{bench.description}\noptions of this benchmark:")
-        print("\n".join(bench.usage()))
+    got = _app_and_options(BENCHMARKS, args, args.name, "bench", "benchmark",
+                           "[--json PATH] [--OPTION VALUE ...]")
+    if got is None:
         return 0
-    json_arg = values.pop("json", None)
-    res = bench.run(_app_options(bench, values, where))
+    bench, opts, (json_arg, png_arg) = got
+    if png_arg is not None:
+        raise IbframeError(f"bench {args.name}: --png is not an option of a benchmark")
+    res = bench.run(opts)
     print(json.dumps(res, indent=1, default=float))
     if json_arg:
         p = Path(json_arg)
