@@ -6,7 +6,11 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """matplotlib's ``pyplot`` on the non-interactive Agg backend (the figures are written to
+    files; no display is needed). Where Agg cannot be set (a GUI event loop already running) the
+    current backend is kept. Imported on first use, so importing ibframe does not import
+    matplotlib."""
     import matplotlib
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
@@ -18,7 +22,7 @@ def plot_profile(y, ux, exact, path, title="", error=None) -> Path:
 
     y [m], ux [m/s] (x-averaged), exact [m/s] or None. Written as PNG to ``path``.
     """
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=120)
@@ -78,7 +82,7 @@ def plot_run(h5_path, out_dir=None, times=None, gif: bool = False, field="speed"
 
     Returns the list of written paths."""
     import h5py
-    plt = _plt()
+    plt = pyplot()
     h5_path = Path(h5_path)
     out_dir = Path(out_dir) if out_dir else h5_path.parent
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -87,8 +87,8 @@ def test_a_refused_value_is_a_one_line_error(group, command, capsys, tmp_path):
 
 
 def test_poiseuille_through_the_cli_has_the_known_order(tmp_path, capsys):
-    """BGK at the seed's tau = 4.03 (8 and 16 rows): the halfway bounce-back error is O(h^2);
-    measured: 2.000 (README: 2.00 at 16, 32, 64)."""
+    """BGK at Crowl & Fogelson's tau = 4.03 (8 and 16 rows): the halfway bounce-back error is
+    O(h^2); measured: 2.000 (README: 2.00 at 16, 32, 64)."""
     out = tmp_path / "p.json"
     assert main(["validate", "poiseuille", "--resolutions", "8,16", "--tau", "4.03",
                  "--json", str(out)]) == 0
@@ -99,6 +99,37 @@ def test_poiseuille_through_the_cli_has_the_known_order(tmp_path, capsys):
     assert r["observed_order"] == pytest.approx(2.0, abs=0.05)
     assert r["parameters"]["tau"] == 4.03
     assert out.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_a_former_scheme_name_is_read_as_the_current_one():
+    """``--schemes seed,midpoint`` (the explicit scheme's former name, as scenes still read it)
+    is ``explicit,midpoint``; a scheme named twice is measured once."""
+    for name in ("stiff-membrane", "ellipse-relaxation"):
+        case = lookup(CASES, name)
+        assert case.parse({"schemes": "seed,midpoint"}).schemes == ("explicit", "midpoint")
+        assert case.parse({"schemes": ("explicit", "seed")}).schemes == ("explicit",)
+        assert "e.g. explicit,midpoint" in "\n".join(case.usage())
+
+
+def test_platelet_shear_final_values_are_taken_at_the_end_of_the_run():
+    """t_end = 2.3e-6 s at dt = 2e-8 s: 115 steps, shapes sampled every round(5.75) = 6 steps
+    (the last at step 114), so the final values need one more measurement after the run."""
+    import warnings
+
+    import ibframe
+    from validation.cases import platelet_shear as P
+    from validation.cases._common import shear_cell_scene
+
+    r = P.run(P.Options(shear_rates=(1200.0,), t_end=2.3e-6))["results"][0]
+    assert r["steps"] == 115
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ibframe.errors.IbframeWarning)
+        sim = ibframe.build(ibframe.load_scene(shear_cell_scene(
+            "platelet_shear", "lbm", 1200.0, 2e-8, 2.3e-6, {"kind": "platelet"})))
+    sim.run(until=2.3e-6, progress=False, output=False)
+    dev, ar = P.shape_deviation(sim)
+    assert (r["final_radial_deviation"], r["final_axis_ratio_minus_1"]) == (dev, ar)
+    assert r["max_radial_deviation"] >= dev and r["max_axis_ratio_minus_1"] >= ar
 
 
 @options

@@ -231,17 +231,26 @@ def SolverName():
     return Annotated[str, BeforeValidator(_v)]
 
 
+#: former names of IB time schemes, read as the current ones (the scene loader does the same:
+#: ``ibframe.scene``'s ``ib.scheme``)
+FORMER_SCHEME_NAMES = {"seed": "explicit"}
+
+
 def SchemeNames():
     """Names of registered IB time schemes (``ibframe.stepping.available_schemes()``), written
-    ``a,b`` on the command line."""
+    ``a,b`` on the command line; a former name (:data:`FORMER_SCHEME_NAMES`) is read as the
+    current one, and a scheme named twice is run once."""
 
     def _v(v):
         from ibframe.stepping import available_schemes
         names = available_schemes()
         items = _items(v)
-        if not items or any(not isinstance(s, str) or s.strip() not in names for s in items):
+        if not items or not all(isinstance(s, str) for s in items):
             _fail("comma-separated IB schemes from: " + ", ".join(names))
-        return tuple(s.strip() for s in items)
+        chosen = [FORMER_SCHEME_NAMES.get(s.strip(), s.strip()) for s in items]
+        if any(s not in names for s in chosen):
+            _fail("comma-separated IB schemes from: " + ", ".join(names))
+        return tuple(dict.fromkeys(chosen))
 
     return Annotated[tuple[str, ...], BeforeValidator(_v)]
 

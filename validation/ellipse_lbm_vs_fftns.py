@@ -1,24 +1,24 @@
 """The ellipse-relaxation case (an elliptical membrane relaxing to a circle in fluid at rest) on
 both solvers: radius error against grid spacing and against wall-clock time (the speed-accuracy
-chart of the membrane coupling), for the seed's marker spacing h/2 and for spacing h.
+chart of the membrane coupling), for Crowl & Fogelson's marker spacing h/2 and for spacing h.
 
     python validation/ellipse_lbm_vs_fftns.py [--out results/validation] [--from DIR]
 
-Runs the ``validation.cases.ellipse_relaxation`` case (the scene's default IB scheme, the seed's
-explicit step; 20 / 40 / 80 points across, 3 ms; 4.5 min in all on the 2-core machine, nothing
-else running: the chart's wall times are only fair on a quiet machine) and writes one JSON per
-run and the two PNGs. ``--from DIR`` redraws from JSONs written before (named
-``ellipse_<solver>_<spacing>.json``).
+Runs the ``validation.cases.ellipse_relaxation`` case (the scene's default IB scheme, the
+explicit step of Crowl & Fogelson 2010, section 2.3; 20 / 40 / 80 points across, 3 ms; 4.5 min
+in all on the 2-core machine, nothing else running: the chart's wall times are only fair on a
+quiet machine) and writes one JSON per run and the two PNGs. ``--from DIR`` redraws from JSONs
+written before (named ``ellipse_<solver>_<spacing>.json``).
 """
 import json
 from pathlib import Path
 
-from ibframe.plots import _plt
+from ibframe.plots import pyplot
 from ibframe.scene import IBOptions
 from validation._script import parse
 from validation.cases import ellipse_relaxation
 
-#: the scene's default IB time scheme (the seed's explicit step)
+#: the scene's default IB time scheme (the explicit step of Crowl & Fogelson 2010, section 2.3)
 SCHEME = IBOptions().scheme
 RUNS = [(s, m) for s in ("lbm", "fftns") for m in (0.5, 1.0)]
 
@@ -41,7 +41,7 @@ def main():
               + " ".join(f"{e:.2e}" for e in s["radius_error"])
               + "  orders " + " ".join(f"{o:.2f}" for o in s["pairwise_orders"])
               + "  wall " + " ".join(f"{w:.0f}s" for w in s["wall_seconds"]))
-    plt = _plt()
+    plt = pyplot()
     for xkey, fname, xlabel in (("h", "ellipse_error_vs_h.png", "h [um]"),
                                 ("wall_seconds", "ellipse_error_vs_time.png",
                                  "wall time of the run [s]")):

@@ -1,4 +1,5 @@
-"""Poiseuille flow with BGK and TRT at the seed's tau (4.03) and at tau = 1/2 + sqrt(3/16).
+"""Poiseuille flow with BGK and TRT at the tau of Crowl & Fogelson 2010 (4.03) and at
+tau = 1/2 + sqrt(3/16).
 
 REFERENCES.md: BGK with halfway bounce-back and Guo forcing is exact for Poiseuille flow only at
 tau = 1/2 + sqrt(3/16) ~ 0.933; TRT with magic Lambda = 3/16 is exact at every tau. This script
@@ -13,7 +14,8 @@ from validation._script import parse
 from validation.cases import poiseuille
 from validation.plots import plot_convergence
 
-SEED_TAU = 4.03
+#: the LBM relaxation time of Crowl & Fogelson 2010
+CF2010_TAU = 4.03
 MAGIC_TAU = 0.5 + math.sqrt(3.0 / 16.0)
 
 
@@ -21,7 +23,7 @@ def main():
     _, out, res = parse()
     runs = {}
     for collision in ("bgk", "trt"):
-        for tau in (SEED_TAU, MAGIC_TAU):
+        for tau in (CF2010_TAU, MAGIC_TAU):
             r = poiseuille.measure(poiseuille.Options(resolutions=res, tau=tau,
                                                       collision=collision))
             key = f"{collision}_tau{tau:.3f}"
@@ -30,7 +32,8 @@ def main():
                   + f"   observed order {r.observed_order:.3f}")
     summary = {k: {"h": v["h"], "errors": v["errors"], "observed_order": v["observed_order"]}
                for k, v in runs.items()}
-    b, t = runs[f"bgk_tau{SEED_TAU:.3f}"], runs[f"trt_tau{SEED_TAU:.3f}"]
+    b, t = runs[f"bgk_tau{CF2010_TAU:.3f}"], runs[f"trt_tau{CF2010_TAU:.3f}"]
+    # "seed_tau": Crowl & Fogelson's tau (the key is kept for earlier outputs)
     summary["bgk_over_trt_error_ratio_at_seed_tau_finest"] = (
         b["errors"][-1] / t["errors"][-1] if t["errors"][-1] > 0 else float("inf"))
     (out / "lbm_poiseuille_bgk_trt.json").write_text(json.dumps({"runs": runs, "summary": summary},

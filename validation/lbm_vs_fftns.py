@@ -9,7 +9,7 @@ grid (diffusive scaling, dt = (tau - 1/2) h^2 / (3 nu) with tau = 1).
 """
 import json
 
-from ibframe.plots import _plt
+from ibframe.plots import pyplot
 from validation._script import parse
 from validation.cases import couette, poiseuille, taylor_green
 
@@ -38,7 +38,7 @@ def main():
         print(f"{'taylor-green':10s} {solver:9s} errors " + " ".join(f"{e:.2e}" for e in r["errors"])
               + f"  order {r['observed_order']:.2f}  wall " + " ".join(f"{w:.2f}s" for w in r["wall_seconds"]))
     (out / "lbm_vs_fftns.json").write_text(json.dumps(data, indent=1, default=float))
-    plt = _plt()
+    plt = pyplot()
     for xkey, fname, xlabel in (("h", "lbm_vs_fftns_error_vs_h.png", "h [um]"),
                                 ("wall_seconds", "lbm_vs_fftns_error_vs_time.png", "wall time [s]")):
         fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110)

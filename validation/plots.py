@@ -6,13 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ibframe.plots import _plt
+from ibframe.plots import pyplot
 
 
 def _loglog_chart(series, path, xkey, xscale, xlabel, ylabel, title, reference_order) -> Path:
     """Error against a resolution parameter on log axes, with a dashed reference slope drawn
     through the first series. series : dicts with 'label', xkey (list) and 'errors' (list)."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=120)
@@ -55,7 +55,7 @@ def plot_temporal_convergence(dts, errors, path, title="", reference_order=2.0) 
 def plot_tether_stability(result: dict, path) -> Path:
     """Two panels: largest stable dt against tether stiffness (with the fitted law), and the
     slip (profile error, wall displacement) against stiffness."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.0), dpi=120)
@@ -65,7 +65,10 @@ def plot_tether_stability(result: dict, path) -> Path:
         k = np.array([r["stiffness_N_m3"] for r in rr])
         a.loglog(k, [r["dt_max_s"] for r in rr], "o-", label=f"measured, {n} rows")
         c = np.mean([r["coefficient"] for r in rr])
-        a.loglog(k, c * np.sqrt(1000.0 * rr[0]["h_m"] / k), "k--", lw=0.8,
+        # the fitted law c sqrt(rho h / kappa), with each row's sqrt(rho h / kappa) taken as
+        # dt_max / coefficient
+        scale = np.array([r["dt_max_s"] / r["coefficient"] for r in rr])
+        a.loglog(k, c * scale, "k--", lw=0.8,
                  label=f"{c:.2f} sqrt(rho h / kappa)")
     a.set_xlabel("tether stiffness kappa [N/m^3]")
     a.set_ylabel("largest stable dt [s]")

@@ -1,7 +1,7 @@
-"""``ibframe bench coupled``: one coupled IB step of the seed's 40 % whole-blood size.
+"""``ibframe bench coupled``: one coupled IB step of the 40 % whole blood of Crowl & Fogelson 2010.
 
 350 x 700 lattice (50 x 100 um channel, h = 1/7 um), 140 red cells laid on a 10 x 14 lattice
-(the seed's Table I membranes, markers at h/2: ~38,600 markers), dt = 2e-8 s, the seed's IB
+(the paper's Table I membranes, markers at h/2: ~38,600 markers), dt = 2e-8 s, the paper's IB
 scheme. Reported (seconds):
 
 * ``seconds_per_step`` and ``split_seconds``: real steps, each phase timed where it runs in the
@@ -26,6 +26,7 @@ from collections import defaultdict
 import numpy as np
 
 from ..base import Benchmark, Integer, SolverName, options
+from ..cases._common import CF2010_H, CF2010_SHEAR_RATE, DENSITY, VISCOSITY
 
 PHASES = ("stencil", "forces", "spread", "fluid", "interpolate", "advance")
 IB_PHASES = ("stencil", "forces", "spread", "interpolate", "advance")
@@ -49,9 +50,9 @@ def bench_scene(solver: str = "lbm", threads: int = 0) -> dict:
         for j in range(14):
             cells.append({"kind": "rbc", "center": [f"{5.0 + 10.0 * i} um", f"{2.9 + 3.4 * j} um"]})
     return {"name": "bench_coupled", "solver": solver,
-            "domain": {"length": "100 um", "width": "50 um", "h": f"{1e-6 / 7!r} m"},
-            "fluid": {"viscosity": "1.2 cP", "density": "1 g/cm^3"},
-            "flow": {"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"},
+            "domain": {"length": "100 um", "width": "50 um", "h": f"{CF2010_H!r} m"},
+            "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
+            "flow": {"drive": "wall_shear_rate", "wall_shear_rate": f"{CF2010_SHEAR_RATE:g} 1/s"},
             "time": {"dt": "2e-8 s", "duration": "1 s"},
             "machine": {"threads": threads}, "cells": cells}
 
@@ -106,7 +107,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     clock = _PhaseClock()
 
     def step():
-        # the seed's membranes are unstable at the seed's dt with the explicit step (see the
+        # the paper's membranes are unstable at the paper's dt with the explicit step (see the
         # stiff-membrane study), so the markers are put back before each step: the cost is the
         # same (the reset itself is not timed)
         st.X[...] = X0
@@ -181,5 +182,5 @@ def run(o: Options) -> dict:
     return bench_coupled(solver=o.fluid, threads=o.threads, steps=o.steps, blocks=o.blocks)
 
 
-BENCHMARK = Benchmark("coupled", "one coupled IB step of the seed's 40 % whole blood (140 RBCs, "
-                      "350 x 700 lattice), phase by phase", Options, run)
+BENCHMARK = Benchmark("coupled", "one coupled IB step of Crowl & Fogelson's 40 % whole blood "
+                      "(140 RBCs, 350 x 700 lattice), phase by phase", Options, run)

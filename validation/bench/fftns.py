@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 
 from ..base import Benchmark, Integer, Switch, options
+from ..cases._common import CF2010_SHEAR_RATE, DENSITY, VISCOSITY
 
 IB2D_SECONDS_PER_STEP = {256: 0.040, 512: 0.196}
 IB2D_MARKERS = {256: 512, 512: 1024}
@@ -41,8 +42,8 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
         "name": f"bench_fftns_{size}", "solver": "fftns",
         "domain": {"length": f"{size * h!r} m", "width": f"{(size - 2 * gap) * h!r} m",
                    "h": f"{h!r} m"},
-        "fluid": {"viscosity": "1.2 cP", "density": "1 g/cm^3"},
-        "flow": {"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"},
+        "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
+        "flow": {"drive": "wall_shear_rate", "wall_shear_rate": f"{CF2010_SHEAR_RATE:g} 1/s"},
         "time": {"dt": "1e-7 s", "duration": "1 s"},
         "fftns": {"advection": advection, "wall_gap": f"{gap * h!r} m",
                   "tether_stiffness": "1e10 N/m^3"},

@@ -22,14 +22,25 @@ from solvers.fftns.solver import TETHER_DT_COEFF
 
 from ..plots import plot_convergence, plot_temporal_convergence
 
-# physical set-up shared by the channel cases (the seed's plasma in a 50 um channel)
-WIDTH_UM = 50.0
-VISCOSITY = "1.2 cP"
-DENSITY = "1 g/cm^3"
-NU = 1.2e-3 / 1000.0  # m^2/s
+# The plasma of Crowl & Fogelson 2010 (section 3), shared by every case: the numbers the cases
+# compute with, and the scene strings made from them in the paper's units. (The scene reads
+# "1 g/cm^3" as 999.9999999999999 kg/m^3, one rounding below RHO: pint's conversion.)
+#: dynamic viscosity mu [Pa s]
+MU = 1.2e-3
+#: density rho [kg/m^3]
+RHO = 1000.0
+#: kinematic viscosity nu = mu / rho [m^2/s]
+NU = MU / RHO
+VISCOSITY = f"{MU * 1e3:g} cP"
+DENSITY = f"{RHO * 1e-3:g} g/cm^3"
 
-#: the seed's grid spacing (h = 1/7 um) of the membrane cases
-SEED_H = 1e-6 / 7.0
+#: the shear rate [1/s] of Crowl & Fogelson 2010 (at the walls of their channel)
+CF2010_SHEAR_RATE = 1100.0
+#: the width of the channel cases [um]
+WIDTH_UM = 50.0
+
+#: the grid spacing (h = 1/7 um) of Crowl & Fogelson 2010, used by the membrane cases
+CF2010_H = 1e-6 / 7.0
 
 
 @dataclasses.dataclass
@@ -55,6 +66,21 @@ class CaseResult:
         return dataclasses.asdict(self)
 
 
+def lbm_dt(tau: float, h: float) -> float:
+    """The time step [s] at which the LBM has relaxation time ``tau`` on grid spacing h [m]:
+    dt = (tau - 1/2) h^2 / (3 nu), the inverse of the LBM's tau = 1/2 + 3 nu dt / h^2 (Crowl &
+    Fogelson 2010, after eq. 6). The diffusive scaling of the convergence studies, for every
+    solver."""
+    return (tau - 0.5) * h * h / (3.0 * NU)
+
+
+def tether_stiffness(fraction: float, h: float, dt: float) -> float:
+    """``fraction`` of the largest tether stiffness [N/m^3] of the FFT solver's walls that is
+    stable at dt [s] on grid spacing h [m]: the solver's limit dt_max = C sqrt(rho h / kappa)
+    (``solvers.fftns.solver.TETHER_DT_COEFF``) solved for kappa."""
+    return fraction * RHO * h * (TETHER_DT_COEFF / dt) ** 2
+
+
 def observed_orders(h, errors):
     """Pairwise orders log(e_i/e_{i+1}) / log(h_i/h_{i+1}) and the least-squares slope."""
     h = np.asarray(h, float)
@@ -69,13 +95,15 @@ def observed_orders(h, errors):
 def channel_scene(case: str, n: int, solver: str, tau: float, collision: str, t_end_diff: float,
                   nx: int, precision: str) -> dict:
     """Scene dict of a 50 um channel with n rows: 'poiseuille' (wall shear rate 1100 1/s, from
-    rest) or 'couette' (top wall 5 mm/s); dt = (tau - 1/2) h^2 / (3 nu), t_end = t_end_diff W^2/nu."""
+    rest) or 'couette' (top wall 5 mm/s); dt = :func:`lbm_dt` (tau, h), t_end = t_end_diff
+    W^2/nu."""
     W = WIDTH_UM * 1e-6
     h = W / n
-    dt = (tau - 0.5) * h * h / (3.0 * NU)
+    dt = lbm_dt(tau, h)
     t_end = t_end_diff * W * W / NU
     steps = max(1, int(round(t_end / dt)))
-    flow = {"poiseuille": {"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"},
+    flow = {"poiseuille": {"drive": "wall_shear_rate",
+                           "wall_shear_rate": f"{CF2010_SHEAR_RATE:g} 1/s"},
             "couette": {"drive": "couette", "bottom_wall_velocity": "0 m/s",
                         "top_wall_velocity": "5 mm/s"}}[case]
     return {
@@ -107,7 +135,7 @@ def channel_convergence(case: str, o, nx: int = 4, overrides=()) -> CaseResult:
         raw0 = channel_scene(case, n0, solver, tau, collision, t_end_diff, nx, precision)
         h0 = WIDTH_UM * 1e-6 / n0
         dt0 = float(raw0["time"]["dt"].split()[0])
-        kappa = 0.25 * 1000.0 * h0 * (TETHER_DT_COEFF / dt0) ** 2
+        kappa = tether_stiffness(0.25, h0, dt0)
         extra = {"fftns": {"tether_stiffness": f"{kappa!r} N/m^3"}}
     for n in resolutions:
         raw = channel_scene(case, n, solver, tau, collision, t_end_diff, nx, precision)
@@ -184,18 +212,18 @@ def convergence_figure(result: dict, path) -> list[Path]:
 
 
 def shear_cell_scene(name, solver, shear_rate, dt, duration, cell, n=70, **sections) -> dict:
-    """One cell at the centre of an n x n Couette box at the seed's h = 1/7 um; the walls move
-    at +-shear_rate L/2. The FFT solver's tethers get a tenth of their stable stiffness at dt."""
-    L = n * SEED_H
+    """One cell at the centre of an n x n Couette box at Crowl & Fogelson 2010's h = 1/7 um; the
+    walls move at +-shear_rate L/2. The FFT solver's tethers get a tenth of their stable
+    stiffness at dt."""
+    L = n * CF2010_H
     raw = {"name": name, "solver": solver,
-           "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{SEED_H!r} m"},
+           "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{CF2010_H!r} m"},
            "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
            "flow": {"drive": "couette", "top_wall_velocity": f"{shear_rate * L / 2!r} m/s",
                     "bottom_wall_velocity": f"{-shear_rate * L / 2!r} m/s"},
            "time": {"dt": f"{dt!r} s", "duration": f"{duration!r} s"},
            "lbm": {"collision": "trt", "max_mach": 0.3},
-           "fftns": {"tether_stiffness":
-                     f"{0.1 * 1000 * SEED_H * (TETHER_DT_COEFF / dt) ** 2!r} N/m^3"},
+           "fftns": {"tether_stiffness": f"{tether_stiffness(0.1, CF2010_H, dt)!r} N/m^3"},
            "output": {"profile_plot": False},
            "cells": [{"center": [f"{L / 2!r} m", f"{L / 2!r} m"], **cell}]}
     raw.update(sections)

@@ -11,9 +11,23 @@ import time
 
 from ibframe.scene import load_scene
 from ibframe.simulation import TimeInterval, build
+from structures.membrane import DYN_CM, DYN_PER_CM, PLATELET_DEFAULTS
 
 from ..base import Case, Integers, Real, SchemeNames, SolverName, Time, all_schemes, options
 from ._common import DENSITY, VISCOSITY, convergence_figure, observed_orders
+
+#: the periodic box [m] and the initial semi-axes of the ellipse [m]
+BOX = 10e-6
+AXES = (2.6e-6, 1.4e-6)
+
+#: the membrane's moduli: the platelet's of Crowl & Fogelson 2010, Table II
+#: (``structures.membrane.PLATELET_DEFAULTS``), written in the paper's units to 15 digits, i.e. as
+#: the paper prints them. Left to the scene's defaults they would differ in the last bit (the
+#: defaults compute 2e-11 * 1e-7 = 1.9999999999999998e-18 N m; the scene reads '2e-11 dyn*cm' as
+#: 2e-18), and so would every result.
+PLATELET_MODULI = {
+    "stiffness": f"{PLATELET_DEFAULTS['stiffness'] / DYN_PER_CM:.15g} dyn/cm",
+    "bending_modulus": f"{PLATELET_DEFAULTS['bending_modulus'] / DYN_CM:.15g} dyn*cm"}
 
 #: rest diameter of the relaxing membrane over the diameter of the ellipse's equal-area circle:
 #: below 1 the membrane stays stretched (uniform tension S (1/0.81 - 1) = 0.23 S on the final
@@ -28,17 +42,19 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     schemes: SchemeNames() = dataclasses.field(default_factory=all_schemes)
-    """IB time schemes, one study each, e.g. seed,midpoint. Default: every registered scheme."""
+    """IB time schemes, one study each, e.g. explicit,midpoint. Default: every registered
+    scheme."""
     resolutions: Integers(ge=4, example="20,40,80") = (20, 40, 80)
     """Nodes across the 10 um box, one run each, e.g. 20,40,80 (the default); dt = 4e-8 s x
     20 / n."""
     t_end: Time(gt=0) = 3e-3
     """Simulated time of each run, e.g. '3 ms' or 3e-3 (seconds). Default 3 ms."""
     marker_spacing: Real(gt=0, le=4) = 0.5
-    """Membrane marker spacing in units of h, in (0, 4]. Default 0.5 (the seed's rule)."""
+    """Membrane marker spacing in units of h, in (0, 4]. Default 0.5 (the rule of Crowl &
+    Fogelson 2010: at most h/2)."""
 
 
-def relax_scene(solver, scheme, h, dt, t_end, L=10e-6, axes=(2.6e-6, 1.4e-6), spacing=0.5):
+def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
     D = RELAX_PRESTRETCH * 2 * math.sqrt(axes[0] * axes[1])
     n = int(round(L / h))
     return {"name": "ellipse_relaxation", "solver": solver,
@@ -50,19 +66,19 @@ def relax_scene(solver, scheme, h, dt, t_end, L=10e-6, axes=(2.6e-6, 1.4e-6), sp
             "output": {"profile_plot": False},
             "cells": [{"kind": "platelet", "diameter": f"{D!r} m", "center": [f"{L / 2!r} m", f"{L / 2!r} m"],
                        "initial_axes": [f"{axes[0]!r} m", f"{axes[1]!r} m"],
-                       "stiffness": "1e-1 dyn/cm", "bending_modulus": "2e-11 dyn*cm",
-                       "marker_spacing": spacing}]}
+                       **PLATELET_MODULI, "marker_spacing": spacing}]}
 
 
 def run(o: Options) -> dict:
     """An elliptical membrane (semi-axes 2.6 x 1.4 um) whose rest shape is a circle 0.9 times the
     diameter of equal area (3.44 um, so the membrane stays stretched: ``RELAX_PRESTRETCH``; the
-    seed's platelet moduli S = 1e-1 dyn/cm, EB = 2e-11 dyn cm) relaxes to a circle in fluid at
-    rest on a 10 um periodic box. Reported per grid: the enclosed-area drift per unit
-    time, the final radius against the circle of the initial area, the final axis ratio; the
-    observed order of the radius error per scheme (keyed by the scheme's name), and the axis
-    ratio at ten times (t, ratio) per run. dt is refined with h (the explicit IB limit is
-    proportional to h): dt = 4e-8 s x 20 / n. ``marker_spacing`` in units of h.
+    platelet moduli of Crowl & Fogelson 2010, Table II: S = 1e-1 dyn/cm, EB = 2e-11 dyn cm,
+    ``PLATELET_MODULI``) relaxes to a circle in fluid at rest on a 10 um periodic box. Reported
+    per grid: the enclosed-area drift per unit time, the final radius against the circle of the
+    initial area, the final axis ratio; the observed order of the radius error per scheme (keyed
+    by the scheme's name), and the axis ratio at ten times (t, ratio) per run. dt is refined
+    with h (the explicit IB limit is proportional to h): dt = 4e-8 s x 20 / n.
+    ``marker_spacing`` in units of h.
 
     With markers closer than h the membrane has modes the grid cannot see: an alternation of
     long and short edges (wavelength two markers) is filtered out by the delta kernel, so the
@@ -74,10 +90,11 @@ def run(o: Options) -> dict:
     for scheme in schemes:
         hs, errs, drift, ratio, walls, history = [], [], [], [], [], []
         for n in o.resolutions:
-            h = 10e-6 / n
+            h = BOX / n
             dt = 4e-8 * 20 / n
             sim = build(load_scene(relax_scene(solver, scheme, h, dt, t_end,
                                                spacing=marker_spacing)))
+            cell = sim.cells.cells[0]
             d0 = sim.cells.diagnostics(sim.structures.X)
             t0 = time.perf_counter()
             hist = [(0.0, float(d0["axis_ratio"][0]))]
@@ -105,10 +122,11 @@ def run(o: Options) -> dict:
     out.update({"h": first["h"], "errors": first["errors"],
                 "observed_order": first["observed_order"],
                 "pairwise_orders": first["pairwise_orders"],
-                "parameters": {"initial_axes_m": [2.6e-6, 1.4e-6],
-                               "rest_diameter_m": RELAX_PRESTRETCH * 2 * math.sqrt(2.6e-6 * 1.4e-6),
-                               "box_m": 10e-6,
-                               "S_N_m": 1e-4, "EB_N_m": 2e-18,
+                "parameters": {"initial_axes_m": list(AXES),
+                               "rest_diameter_m": (RELAX_PRESTRETCH * 2
+                                                   * math.sqrt(AXES[0] * AXES[1])),
+                               "box_m": BOX,
+                               "S_N_m": cell.stiffness, "EB_N_m": cell.bending_modulus,
                                "marker_spacing_h": marker_spacing}})
     return out
 

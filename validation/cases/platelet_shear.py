@@ -1,5 +1,5 @@
 """A platelet in shear: its largest deviation from a circle at several shear rates against the
-seed's < 1 % (Crowl & Fogelson 2010, section 3.2).
+< 1 % of Crowl & Fogelson 2010, section 3.2.
 
     ibframe validate platelet-shear --solver lbm --json results/platelet_lbm.json
 """
@@ -15,7 +15,11 @@ from ibframe.scene import load_scene
 from ibframe.simulation import TimeInterval, build
 
 from ..base import Case, Reals, SolverName, Time, options
-from ._common import SEED_H, shear_cell_scene
+from ._common import CF2010_H, shear_cell_scene
+
+#: radius R [m] of the platelet the scene builds (a cell of kind 'platelet' without a diameter:
+#: a 2 um circle, ``structures.shapes.rest_shape``)
+PLATELET_RADIUS = 1e-6
 
 
 @options
@@ -28,15 +32,25 @@ class Options:
     """Simulated time of each run, e.g. '0.2 ms' or 2e-4 (seconds). Default 2e-4 s (about 17
     membrane relaxation times mu R / S)."""
     dt: Time(gt=0) = 2e-8
-    """Time step, e.g. '20 ns' or 2e-8 (seconds). Default 2e-8 s (the seed's)."""
+    """Time step, e.g. '20 ns' or 2e-8 (seconds). Default 2e-8 s (Crowl & Fogelson's)."""
+
+
+def shape_deviation(sim) -> tuple[float, float]:
+    """(max |r_k - r_mean| / r_mean over the markers, axis ratio - 1) of the platelet now."""
+    X = sim.cells.unwrapped(sim.structures.X, 0)
+    r = np.hypot(X[:, 0] - X[:, 0].mean(), X[:, 1] - X[:, 1].mean())
+    return (float(np.max(np.abs(r / r.mean() - 1))),
+            float(sim.cells.diagnostics(sim.structures.X)["axis_ratio"][0] - 1))
 
 
 def run(o: Options) -> dict:
-    """A platelet (2 um circle, the seed's Table II: S = 1e-1 dyn/cm, EB = 2e-11 dyn cm) at the
-    centre of a 10 um Couette channel at the seed's h = 1/7 um and dt = 2e-8 s, for each shear
-    rate: the largest deviation from a circle over the run (max |r_k - r_mean| / r_mean over
-    the markers, and axis ratio - 1), against the seed's < 1 % (section 3.2). t_end = 2e-4 s is
-    about 17 membrane relaxation times mu R / S."""
+    """A platelet (2 um circle, Crowl & Fogelson 2010, Table II: S = 1e-1 dyn/cm, EB = 2e-11
+    dyn cm, which every platelet takes from ``structures.membrane.PLATELET_DEFAULTS``) at the
+    centre of a 10 um Couette channel at the paper's h = 1/7 um (and dt = 2e-8 s), for each shear
+    rate: the largest deviation from a circle over the run (:func:`shape_deviation`, measured
+    every t_end / 20 and at the end), against the paper's < 1 % (section 3.2); the final values
+    are those at the end of the run. t_end = 2e-4 s is about 17 membrane relaxation times
+    mu R / S; the capillary number mu gamma R / S takes mu and S from the built scene."""
     solver, t_end, dt = o.solver, o.t_end, o.dt
     rows = []
     for g in o.shear_rates:
@@ -44,26 +58,27 @@ def run(o: Options) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IbframeWarning)
             sim = build(load_scene(raw))
-        seen = []           # (radial deviation, axis ratio - 1) every t_end / 20
+        seen = []           # (step, radial deviation, axis ratio - 1)
 
-        def shape(s):
-            X = s.cells.unwrapped(s.structures.X, 0)
-            r = np.hypot(X[:, 0] - X[:, 0].mean(), X[:, 1] - X[:, 1].mean())
-            seen.append((float(np.max(np.abs(r / r.mean() - 1))),
-                         float(s.cells.diagnostics(s.structures.X)["axis_ratio"][0] - 1)))
+        def sample(s):
+            seen.append((s.solver.step_count, *shape_deviation(s)))
 
-        sim.add_callback(shape, TimeInterval(t_end / 20))
+        sim.add_callback(sample, TimeInterval(t_end / 20))
         t0 = time.perf_counter()
         sim.run(until=t_end, progress=False, output=False)
-        dev = max(0.0, max(v[0] for v in seen))
-        ar = max(0.0, max(v[1] for v in seen))
+        if not seen or seen[-1][0] != sim.solver.step_count:
+            sample(sim)     # the schedule's period need not divide the run's steps
+        dev = max(0.0, max(v[1] for v in seen))
+        ar = max(0.0, max(v[2] for v in seen))
         rows.append({"shear_rate_1_s": g, "max_radial_deviation": dev,
                      "max_axis_ratio_minus_1": ar,
-                     "final_radial_deviation": seen[-1][0],
-                     "final_axis_ratio_minus_1": seen[-1][1],
-                     "capillary_number": 1.2e-3 * g * 1e-6 / 1e-4, "below_1_percent": bool(dev < 0.01),
+                     "final_radial_deviation": seen[-1][1],
+                     "final_axis_ratio_minus_1": seen[-1][2],
+                     "capillary_number": (sim.scene.fluid.viscosity * g * PLATELET_RADIUS
+                                          / sim.cells.cells[0].stiffness),
+                     "below_1_percent": bool(dev < 0.01),
                      "wall_seconds": time.perf_counter() - t0, "steps": sim.solver.step_count})
-    return {"case": "platelet-shear", "solver": solver, "h_m": SEED_H, "dt_s": dt,
+    return {"case": "platelet-shear", "solver": solver, "h_m": CF2010_H, "dt_s": dt,
             "t_end_s": t_end, "results": rows,
             "criterion": "deviation from a circle < 1 % (Crowl & Fogelson 2010, section 3.2)"}
 
@@ -74,7 +89,7 @@ def summary(result: dict) -> list[str]:
             f"{100 * r['max_axis_ratio_minus_1']:.3f} %; at the end "
             f"{100 * r['final_radial_deviation']:.3f} %; "
             f"Ca = mu gamma R / S = {r['capillary_number']:.3g}), "
-            + ("below" if r["below_1_percent"] else "ABOVE") + " the seed's 1 %"
+            + ("below" if r["below_1_percent"] else "ABOVE") + " Crowl & Fogelson's 1 %"
             for r in result["results"]]
 
 
@@ -82,5 +97,6 @@ def figure(result: dict, path) -> list:
     return []   # the result is a table (printed and in the JSON)
 
 
-CASE = Case("platelet-shear", "a platelet in Couette shear at the seed's h and dt: largest "
-            "deviation from a circle against the seed's 1 %", Options, run, summary, figure)
+CASE = Case("platelet-shear", "a platelet in Couette shear at Crowl & Fogelson's h and dt: "
+            "largest deviation from a circle against the paper's 1 %", Options, run, summary,
+            figure)

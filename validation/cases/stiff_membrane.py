@@ -1,6 +1,6 @@
-"""Stiff membranes: the largest stable dt of each IB time scheme with the seed's red cell
-(Table I, area modulus K = 5e2 dyn/cm) in shear (1100 1/s) at the seed's h = 1/7 um, against the
-scale mu h / E, E = 2 (G + 2 K).
+"""Stiff membranes: the largest stable dt of each IB time scheme with the red cell of Crowl &
+Fogelson 2010 (Table I: Skalak G = 6e-3 dyn/cm, area modulus K = 5e2 dyn/cm) in shear (1100 1/s)
+at the paper's h = 1/7 um, against the scale mu h / E, E = 2 (G + 2 K).
 
     ibframe validate stiff-membrane --solver lbm --json results/stiff_lbm.json
 """
@@ -17,11 +17,11 @@ from ibframe.scene import load_scene
 from ibframe.simulation import build
 
 from ..base import Case, Integer, SchemeNames, SolverName, all_schemes, options
-from ._common import SEED_H, shear_cell_scene
+from ._common import CF2010_H, CF2010_SHEAR_RATE, shear_cell_scene
 
-#: the bisection bracket [s]; its top is the seed's dt, so "stable at the top" means the seed's
-#: dt is stable
-LO, SEED_DT = 1e-12, 2e-8
+#: the bisection bracket [s]; its top is the dt of Crowl & Fogelson 2010, so "stable at the top"
+#: means the paper's dt is stable
+LO, CF2010_DT = 1e-12, 2e-8
 
 
 @options
@@ -29,26 +29,34 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     schemes: SchemeNames() = dataclasses.field(default_factory=all_schemes)
-    """IB time schemes to measure, e.g. seed,midpoint. Default: every registered scheme."""
+    """IB time schemes to measure, e.g. explicit,midpoint. Default: every registered scheme."""
     iterations: Integer(ge=1) = 10
-    """Bisection steps in log dt between 1e-12 s and the seed's 2e-8 s. Default 10."""
+    """Bisection steps in log dt between 1e-12 s and Crowl & Fogelson's 2e-8 s. Default 10."""
     steps: Integer(ge=10) = 2000
     """Steps of each stability trial. Default 2000."""
 
 
-def stiff_scene(solver, scheme, dt, steps, area_modulus="5e2 dyn/cm"):
-    """The seed's RBC in a 10 um Couette box at 1100 1/s, ``steps`` steps of dt [s]."""
-    return shear_cell_scene("stiff_rbc", solver, 1100.0, dt, steps * dt,
-                            {"kind": "rbc", "area_modulus": area_modulus},
+def stiff_scene(solver, scheme, dt, steps, area_modulus=None):
+    """The red cell of Crowl & Fogelson 2010 in a 10 um Couette box at 1100 1/s, ``steps`` steps
+    of dt [s]. ``area_modulus``: a scene string, e.g. '1e-1 dyn/cm'; None (the default): the
+    paper's Table I value, as ``structures.membrane.RBC_DEFAULTS`` gives every rbc."""
+    cell = {"kind": "rbc"}
+    if area_modulus is not None:
+        cell["area_modulus"] = area_modulus
+    return shear_cell_scene("stiff_rbc", solver, CF2010_SHEAR_RATE, dt, steps * dt, cell,
                             ib={"scheme": scheme, "guard_interval": 10})
 
 
-def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus="5e2 dyn/cm") -> bool:
-    """A single seed RBC in shear (1100 1/s) at h = 1/7 um: stable if ``steps`` steps pass the
-    blow-up guards and the cell's area changes by less than 10 %."""
+def _build(scene: dict):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IbframeWarning)
-        sim = build(load_scene(stiff_scene(solver, scheme, dt, steps, area_modulus)))
+        warnings.simplefilter("ignore", IbframeWarning)   # the limit is what is measured
+        return build(load_scene(scene))
+
+
+def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus=None) -> bool:
+    """A single red cell (:func:`stiff_scene`) in shear (1100 1/s) at h = 1/7 um: stable if
+    ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %."""
+    sim = _build(stiff_scene(solver, scheme, dt, steps, area_modulus))
     a0 = sim.cells.diagnostics(sim.structures.X)["area"][0]
     try:
         with np.errstate(all="ignore"):
@@ -60,15 +68,17 @@ def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus="5e2 dyn/cm
 
 
 def run(o: Options) -> dict:
-    """Largest stable dt (bisection in log dt between 1e-12 s and the seed's 2e-8 s) per scheme,
-    compared with mu h / E; results keyed by the scheme's name."""
+    """Largest stable dt (bisection in log dt between 1e-12 s and Crowl & Fogelson's 2e-8 s) per
+    scheme, compared with mu h / E: mu the scene's viscosity, E the linearised stiffness of its
+    cell (``MembraneSet.stiffness``: 2 (G + 2 K) for Table I's moduli); results keyed by the
+    scheme's name."""
     solver, steps = o.solver, o.steps
-    G, K = 6e-6, 0.5
-    E = 2 * (G + 2 * K)
-    scale = 1.2e-3 * SEED_H / E
+    sim = _build(stiff_scene(solver, o.schemes[0], CF2010_DT, steps))
+    E = float(sim.cells.stiffness()[0])
+    scale = sim.scene.fluid.viscosity * CF2010_H / E
     rows = []
     for scheme in o.schemes:
-        a, b = LO, SEED_DT
+        a, b = LO, CF2010_DT
         if stiff_run_is_stable(solver, scheme, b, steps):
             rows.append({"scheme": scheme, "dt_max_s": b, "bracket": [b, None],
                          "c": b / scale, "seed_dt_stable": True})
@@ -80,15 +90,16 @@ def run(o: Options) -> dict:
             else:
                 b = mid
         rows.append({"scheme": scheme, "dt_max_s": a, "bracket": [a, b], "c": a / scale,
-                     "seed_dt_stable": False, "seed_dt_over_limit": SEED_DT / a})
-    return {"case": "stiff-membrane", "solver": solver, "h_m": SEED_H, "seed_dt_s": SEED_DT,
+                     "seed_dt_stable": False, "seed_dt_over_limit": CF2010_DT / a})
+    # the keys seed_dt_* name Crowl & Fogelson's dt (kept: the README and earlier outputs use them)
+    return {"case": "stiff-membrane", "solver": solver, "h_m": CF2010_H, "seed_dt_s": CF2010_DT,
             "E_N_m": E, "mu_h_over_E_s": scale, "steps_per_trial": steps, "results": rows,
-            "law": "dt_max = c mu h / E", "parameters": {"shear_rate_1_s": 1100.0}}
+            "law": "dt_max = c mu h / E", "parameters": {"shear_rate_1_s": CF2010_SHEAR_RATE}}
 
 
 def summary(result: dict) -> list[str]:
     return [f"  {result['solver']}, scheme {r['scheme']}: largest stable dt {r['dt_max_s']:.3g} s "
-            f"= {r['c']:.3g} mu h / E; the seed's dt = 2e-8 s is "
+            f"= {r['c']:.3g} mu h / E; Crowl & Fogelson's dt = 2e-8 s is "
             + ("stable" if r["seed_dt_stable"] else f"{r['seed_dt_over_limit']:.3g}x over the limit")
             for r in result["results"]]
 
@@ -97,5 +108,5 @@ def figure(result: dict, path) -> list:
     return []   # the result is a table (printed and in the JSON)
 
 
-CASE = Case("stiff-membrane", "largest stable dt per IB scheme with the seed's stiff red cell "
-            "at h = 1/7 um, against mu h / E", Options, run, summary, figure)
+CASE = Case("stiff-membrane", "largest stable dt per IB scheme with Crowl & Fogelson's stiff "
+            "red cell at h = 1/7 um, against mu h / E", Options, run, summary, figure)

@@ -14,7 +14,8 @@ from ibframe.scene import load_scene
 from ibframe.simulation import build
 
 from ..base import Case, Choice, Integer, Integers, Real, SolverName, Switch, options
-from ._common import DENSITY, NU, VISCOSITY, convergence_figure, convergence_summary, observed_orders
+from ._common import (DENSITY, NU, VISCOSITY, convergence_figure, convergence_summary, lbm_dt,
+                      observed_orders)
 
 TG_LENGTH = 50e-6   # box side [m]
 TG_U0 = 0.05        # velocity amplitude [m/s]  (Re = U0 L / nu ~ 2)
@@ -105,7 +106,7 @@ def run(o: Options) -> dict:
     hs, errs, nu_eff, steps_l, walls = [], [], [], [], []
     for n in o.resolutions:
         h = TG_LENGTH / n
-        dt = (tau - 0.5) * h * h / (3 * NU)
+        dt = lbm_dt(tau, h)
         u, exact, semi, e0, e1, t, steps, wall, rep = _tg_run(solver, n, dt, t_end, collision, extra)
         hs.append(h)
         errs.append(_rel(u, exact))

@@ -16,7 +16,7 @@ from ibframe.simulation import IterationInterval, build
 
 from ..base import Case, Choice, Integer, Integers, Reals, options
 from ..plots import plot_tether_stability
-from ._common import NU, WIDTH_UM, channel_scene
+from ._common import CF2010_SHEAR_RATE, MU, NU, RHO, WIDTH_UM, channel_scene
 
 
 @options
@@ -85,16 +85,16 @@ def largest_stable_dt(n, stiffness, lo=1e-10, hi=1e-4, iterations=14, solver="ff
 def run(o: Options) -> dict:
     """For each grid and tether stiffness kappa, the largest stable dt (bisection) and its ratio
     to sqrt(rho h / kappa); then, at a dt stable for every kappa, the steady profile error, the
-    wall markers' displacement and slip velocity against kappa."""
+    wall markers' displacement and slip velocity against kappa (expected displacement: the wall
+    traction mu gamma over kappa)."""
     solver, resolutions, stiffnesses = o.solver, tuple(o.resolutions), tuple(o.stiffnesses)
-    rho = 1000.0
     rows = []
     for n in resolutions:
         h = WIDTH_UM * 1e-6 / n
         for k in stiffnesses:
             dtmax = largest_stable_dt(n, k, iterations=o.iterations, solver=solver, steps=o.steps)
             rows.append({"n": n, "h_m": h, "stiffness_N_m3": k, "dt_max_s": dtmax,
-                         "coefficient": dtmax / math.sqrt(rho * h / k)})
+                         "coefficient": dtmax / math.sqrt(RHO * h / k)})
     coeffs = [r["coefficient"] for r in rows]
     # slip and error against stiffness, finest grid, dt = half the smallest limit
     n = resolutions[-1]
@@ -109,12 +109,14 @@ def run(o: Options) -> dict:
         slip.append({"stiffness_N_m3": k, "profile_error": sim.profile_error(),
                      "max_displacement_m": max(r["max_displacement_m"] for r in reps.values()),
                      "max_slip_velocity_m_s": max(r["max_slip_velocity_m_s"] for r in reps.values()),
-                     "expected_displacement_m": 1.2e-3 * 1100.0 / k})
+                     "expected_displacement_m": MU * CF2010_SHEAR_RATE / k})
     return {"case": "tether-stability", "solver": solver, "stability": rows,
             "dt_coefficient_min": min(coeffs), "dt_coefficient_max": max(coeffs),
             "law": "dt_max = C sqrt(rho h / kappa)", "slip": slip, "slip_dt_s": dt,
-            "parameters": {"wall_shear_rate_1_s": 1100.0, "width_m": W, "delta": "cosine4",
-                           "marker_spacing_h": 0.5, "advection": False,
+            "parameters": {"wall_shear_rate_1_s": CF2010_SHEAR_RATE, "width_m": W,
+                           "delta": sim.scene.ib.delta,
+                           "marker_spacing_h": sim.scene.solver_options.marker_spacing,
+                           "advection": sim.scene.solver_options.advection,
                            "steps_per_trial": o.steps}}
 
 
