@@ -43,7 +43,7 @@ TETHER_DT_COEFF = 3.26
 
 #: largest stable dt of explicit IB with membranes = c mu h / E (see the LBM solver), per IB
 #: scheme, measured by ``ibframe validate stiff-membrane --solver fftns``
-MEMBRANE_DT_COEFFICIENT = {"explicit": 111.9, "midpoint": 107.6}
+MEMBRANE_DT_COEFFICIENT = {"explicit": 111.9, "midpoint": 109.7}
 
 
 @dataclasses.dataclass(frozen=True)
