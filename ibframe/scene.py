@@ -290,7 +290,8 @@ class Scene:
     name: str = "scene"
     """A short name; the default file stem of the outputs."""
     solver: str = "lbm"
-    """Fluid solver, by registry name ('lbm', 'fftns', or any registered solver)."""
+    """Fluid solver, by registry name ('lbm', 'fftns', or any registered solver); the default is
+    the method of Crowl & Fogelson 2010."""
     flow: Flow = dataclasses.field(default_factory=Flow)
     ib: IBOptions = dataclasses.field(default_factory=IBOptions)
     output: Output = dataclasses.field(default_factory=Output)
@@ -552,7 +553,7 @@ def scene_from_dict(raw: dict, numbers_in_si: bool = False) -> Scene:
             if key in raw:
                 raise SceneError(f"{key}: unknown key (check the spelling; see the Scene "
                                  "dataclasses in ibframe.scene)")
-        solver = raw.get("solver", "lbm")
+        solver = raw.get("solver", Scene.__dataclass_fields__["solver"].default)
         _check_solver(solver)
         raw["solver_sections"], raw["machine_sections"] = _solver_sections(raw, solver)
         try:
