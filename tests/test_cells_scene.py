@@ -1,6 +1,4 @@
 """Cells in scenes: bad set-ups are one-line errors naming the cell; blow-ups stop the run."""
-import copy
-
 import h5py
 import numpy as np
 import pytest
@@ -8,20 +6,18 @@ import pytest
 import ibframe
 from ibframe.registry import available_solvers
 from ibframe.stepping import available_schemes
+from tests.scenes import merged, scene_dict
 
 
 def scene(cells, **over):
-    raw = {"name": "cells",
-           "domain": {"length": "20 um", "width": "20 um", "h": "0.5 um"},
-           "fluid": {"viscosity": "1.2 cP"},
-           "flow": {"drive": "couette", "top_wall_velocity": "10 mm/s",
-                    "bottom_wall_velocity": "-10 mm/s"},
-           "time": {"dt": "1e-8 s", "duration": "2e-7 s"},
-           "lbm": {"collision": "trt"},
-           "cells": cells}
-    for k, v in over.items():
-        raw.setdefault(k, {}).update(v)
-    return raw
+    """Cells in a Couette flow at the cells' scale: 20 um by 20 um, h = 0.5 um, walls at
+    +-10 mm/s (shear rate 1000 1/s), 1.2 cP, dt = 1e-8 s, 20 steps, TRT collision."""
+    return merged(scene_dict("couette", name="cells", cells=cells,
+                             domain={"length": "20 um", "width": "20 um", "h": "0.5 um"},
+                             flow={"top_wall_velocity": "10 mm/s",
+                                   "bottom_wall_velocity": "-10 mm/s"},
+                             time={"dt": "1e-8 s", "duration": "2e-7 s"},
+                             lbm={"collision": "trt"}), **over)
 
 
 RBC = {"kind": "rbc", "center": ["10 um", "10 um"]}
@@ -57,9 +53,7 @@ def test_cells_across_the_periodic_boundary_overlap():
 def test_cells_across_the_periodic_y_seam_overlap():
     raw = scene([RBC | {"center": ["10 um", "0.5 um"], "angle_deg": 90},
                  RBC | {"center": ["10 um", "19 um"], "angle_deg": 90}],
-                domain={"y_boundary": "periodic"}, flow={"drive": "none"})
-    for k in ("top_wall_velocity", "bottom_wall_velocity"):
-        raw["flow"].pop(k)
+                domain={"y_boundary": "periodic"}, flow=None)
     with pytest.raises(ibframe.SceneError, match=r"cells\[1\].*overlaps cells\[0\]"):
         ibframe.build(ibframe.load_scene(raw))
 
@@ -97,10 +91,9 @@ def test_stiff_membrane_blow_up_names_the_cell(scheme):
 
 @pytest.mark.parametrize("solver", available_solvers())
 @pytest.mark.parametrize("scheme", available_schemes())
-def test_schemes_run_on_both_solvers_and_conserve_momentum_balance(solver, scheme):
-    raw = scene([RBC | {"area_modulus": "1e-1 dyn/cm"}, PLT],
+def test_schemes_run_on_every_solver_and_conserve_momentum_balance(solver, scheme):
+    raw = scene([RBC | {"area_modulus": "1e-1 dyn/cm"}, PLT], solver=solver,
                 ib={"scheme": scheme}, time={"dt": "2e-8 s", "duration": "2e-6 s"})
-    raw["solver"] = solver
     sim = ibframe.build(ibframe.load_scene(raw))
     a0 = sim.cells.diagnostics(sim.structures.X)["area"]
     sim.run(progress=False, output=False)
@@ -143,14 +136,17 @@ def test_plot_command_draws_snapshots_and_gif(tmp_path):
 
 
 @pytest.mark.slow
-def test_platelet_shear_both_solvers_agree():
+def test_platelet_shear_solvers_agree():
     """Measured (ibframe validate platelet-shear): deviation from a circle 0.76 / 4.4 / 8.5 %
-    (LBM) and 0.79 / 4.6 / 8.8 % (FFT) at 100 / 600 / 1200 1/s with the seed's Table II."""
+    (LBM) and 0.79 / 4.6 / 8.8 % (FFT) at 100 / 600 / 1200 1/s with the seed's Table II; every
+    solver within 10 % of the first one's at 1200 1/s."""
     from validation.cases import platelet_shear as P
-    a = P.run(P.Options(solver="lbm", shear_rates=(1200.0,)))["results"][0]
-    b = P.run(P.Options(solver="fftns", shear_rates=(1200.0,)))["results"][0]
-    assert a["max_radial_deviation"] == pytest.approx(b["max_radial_deviation"], rel=0.1)
-    assert 0.05 < a["max_radial_deviation"] < 0.12
+    dev = {s: P.run(P.Options(solver=s, shear_rates=(1200.0,)))["results"][0]
+           ["max_radial_deviation"] for s in available_solvers()}
+    ref = dev[available_solvers()[0]]
+    for s, d in dev.items():
+        assert d == pytest.approx(ref, rel=0.1), dev
+        assert 0.05 < d < 0.12, (s, dev)
 
 
 def test_xdmf_sidecar_opens_in_vtk_xdmf_reader(tmp_path):

@@ -12,28 +12,28 @@ import pytest
 
 import ibframe
 from ibframe.registry import available_solvers
+from tests.scenes import merged, scene_dict
+
+
+#: an RBC (tilted, softer in area) and a platelet, as in a scene file
+CELLS = [{"kind": "rbc", "center": ["8 um", "8 um"], "angle_deg": 30,
+          "area_modulus": "1e-1 dyn/cm"},
+         {"kind": "platelet", "center": ["3 um", "12 um"]}]
 
 
 def scene(solver, cells=True, **over):
-    raw = {"name": "ck", "solver": solver,
-           "domain": {"length": "16 um", "width": "16 um", "h": "0.5 um"},
-           "fluid": {"viscosity": "1.2 cP"},
-           "flow": {"drive": "couette", "top_wall_velocity": "8 mm/s",
-                    "bottom_wall_velocity": "-8 mm/s"},
-           "time": {"dt": "2e-8 s", "duration": "3e-6 s"},
-           "lbm": {"collision": "trt"},
-           "fftns": {"tether_stiffness": "1e9 N/m^3"},
-           "output": {"interval": "4e-7 s"},
-           "checkpoint": {"interval": "1e-6 s"},
-           "machine": {"threads": 1}}
-    if cells:
-        raw["cells"] = [{"kind": "rbc", "center": ["8 um", "8 um"], "angle_deg": 30,
-                         "area_modulus": "1e-1 dyn/cm"},
-                        {"kind": "platelet", "center": ["3 um", "12 um"]}]
-    for k, v in over.items():
-        raw.setdefault(k, {}).update(v)
-        raw[k] = {kk: vv for kk, vv in raw[k].items() if vv is not None}
-    return ibframe.load_scene(raw)
+    """Couette flow at the cells' scale, written and checkpointed: 16 um by 16 um, h = 0.5 um,
+    walls at +-8 mm/s (shear rate 1000 1/s), 1.2 cP, dt = 2e-8 s, 150 steps (3e-6 s); frames
+    every 4e-7 s, a checkpoint every 1e-6 s, one thread; TRT collision, FFT tethers of
+    1e9 N/m^3. Sections in ``over`` are merged key by key (None removes a key)."""
+    return ibframe.load_scene(merged(scene_dict(
+        "couette", solver, name="ck", cells=CELLS if cells else (),
+        domain={"length": "16 um", "width": "16 um", "h": "0.5 um"},
+        flow={"top_wall_velocity": "8 mm/s", "bottom_wall_velocity": "-8 mm/s"},
+        time={"dt": "2e-8 s", "duration": "3e-6 s"},
+        lbm={"collision": "trt"}, fftns={"tether_stiffness": "1e9 N/m^3"},
+        output={"interval": "4e-7 s"}, checkpoint={"interval": "1e-6 s"},
+        machine={"threads": 1}), **over))
 
 
 def frames(path):
@@ -81,8 +81,8 @@ def test_restart_refuses_another_scene(tmp_path):
 
 SCRIPT = """
 import sys, ibframe
-sys.path.insert(0, {tests!r})
-from test_checkpoint import scene
+sys.path.insert(0, {root!r})
+from tests.test_checkpoint import scene
 s = scene("lbm", time={{"duration": "2e-3 s"}}, checkpoint={{"interval": "2e-6 s"}},
           output={{"interval": "1e-6 s"}})
 ibframe.build(s).run(progress=False, directory={out!r})
@@ -91,7 +91,8 @@ ibframe.build(s).run(progress=False, directory={out!r})
 
 def _start(tmp_path):
     out = tmp_path / "run"
-    code = SCRIPT.format(tests=os.path.dirname(__file__), out=str(out))
+    code = SCRIPT.format(root=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                         out=str(out))
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     for _ in range(600):  # wait until two checkpoints exist

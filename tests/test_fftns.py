@@ -7,17 +7,16 @@ import pytest
 import ibframe
 from solvers.fftns import _kernels
 from solvers.fftns.fft import FFT2
+from tests.scenes import make_scene, scene_dict
 
 
 def box_scene(n=32, backend="auto", advection=True, dt="2e-7 s"):
-    return ibframe.load_scene({
-        "name": "box", "solver": "fftns",
-        "domain": {"length": f"{n} um", "width": f"{n} um", "h": "1 um", "y_boundary": "periodic"},
-        "fluid": {"viscosity": "1.2 cP", "density": "1 g/cm^3"},
-        "time": {"dt": dt, "duration": "1e-5 s"},
-        "fftns": {"advection": advection},
-        "machine": {"fft_backend": backend},
-    })
+    """A fluid at rest in an n um by n um box periodic both ways, h = 1 um, 1.2 cP, 1 g/cm^3,
+    dt = 2e-7 s, 50 steps (1e-5 s), no drive (the tests push it with forces of their own)."""
+    return make_scene("periodic", "fftns", flow=None,
+                      domain={"length": f"{n} um", "width": f"{n} um"},
+                      time={"dt": dt, "duration": "1e-5 s"},
+                      fftns={"advection": advection}, machine={"fft_backend": backend})
 
 
 def test_pyfftw_and_numpy_fft_agree():
@@ -127,11 +126,10 @@ def test_dt_above_tether_limit_warns():
 
 
 def _channel(**fftns):
-    return {"name": "c", "solver": "fftns",
-            "domain": {"length": "8 um", "width": "16 um", "h": "1 um"},
-            "fluid": {"viscosity": "1.2 cP"}, "time": {"dt": "1e-7 s", "duration": "1e-6 s"},
-            "flow": {"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"},
-            "fftns": fftns}
+    """The channel (8 um by 16 um, h = 1 um) at a wall shear rate of 1100 1/s, 10 steps."""
+    return scene_dict("channel", "fftns", name="c", time={"duration": "1e-6 s"},
+                      flow={"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"},
+                      fftns=fftns)
 
 
 @pytest.mark.parametrize("raw,words", [

@@ -5,33 +5,18 @@ import pytest
 import ibframe
 from ibframe.coupling import IBCoupling
 from ibframe.delta import DELTA_KERNELS
+from tests.scenes import make_scene
 
 
-def periodic_scene(collision="bgk", precision="float64", fx="2e4 N/m^3", fy="-1e4 N/m^3"):
-    return ibframe.load_scene({
-        "name": "box",
-        "domain": {"length": "16 um", "width": "12 um", "h": "1 um", "y_boundary": "periodic"},
-        "fluid": {"viscosity": "1.2 cP", "density": "1 g/cm^3"},
-        "flow": {"drive": "body_force", "body_force": [fx, fy]},
-        "time": {"dt": "1e-7 s", "duration": "2e-5 s"},
-        "lbm": {"collision": collision, "precision": precision},
-    })
-
-
-def channel_scene(drive, collision="bgk", **flow):
-    return ibframe.load_scene({
-        "name": "channel",
-        "domain": {"length": "8 um", "width": "16 um", "h": "1 um"},
-        "fluid": {"viscosity": "1.2 cP", "density": "1 g/cm^3"},
-        "flow": {"drive": drive, **flow},
-        "time": {"dt": "1e-7 s", "duration": "2e-5 s"},
-        "lbm": {"collision": collision},
-    })
+def channel_scene(kind="channel", **sections):
+    """The channel of tests.scenes (8 um by 16 um, walls, h = 1 um, dt = 1e-7 s, tau = 0.86, at
+    rest), or its Couette flow (kind = "couette"), at rho = 1 g/cm^3."""
+    return make_scene(kind, name="channel", fluid={"density": "1 g/cm^3"}, **sections)
 
 
 @pytest.mark.parametrize("collision", ["bgk", "trt"])
 def test_uniform_body_force_gives_F_t_over_rho_exactly(collision):
-    sim = ibframe.build(periodic_scene(collision))
+    sim = ibframe.build(make_scene("periodic", lbm={"collision": collision}))
     F = np.array([2e4, -1e4])
     rho = 1000.0
     # "exactly" = to the round-off of the populations (~1e-16 of order-one numbers), which in
@@ -52,7 +37,7 @@ def test_uniform_body_force_gives_F_t_over_rho_exactly(collision):
 
 
 def test_uniform_ib_force_field_gives_F_t_over_rho_exactly():
-    sim = ibframe.build(periodic_scene(fx="0 N/m^3", fy="0 N/m^3"))
+    sim = ibframe.build(make_scene("periodic", flow={"body_force": ["0 N/m^3", "0 N/m^3"]}))
     g = sim.solver.ib_grid
     force = g.zeros()
     force[0] = 3e4
@@ -67,9 +52,10 @@ def test_uniform_ib_force_field_gives_F_t_over_rho_exactly():
 @pytest.mark.parametrize("periodic", [True, False])
 def test_mass_conserved_to_round_off(periodic):
     if periodic:
-        scene = periodic_scene()
+        scene = make_scene("periodic")
     else:
-        scene = channel_scene("couette", top_wall_velocity="2 mm/s", bottom_wall_velocity="-1 mm/s")
+        scene = channel_scene("couette", flow={"top_wall_velocity": "2 mm/s",
+                                               "bottom_wall_velocity": "-1 mm/s"})
     sim = ibframe.build(scene)
     g = sim.solver.ib_grid
     rng = np.random.default_rng(1)
@@ -83,7 +69,8 @@ def test_mass_conserved_to_round_off(periodic):
 
 @pytest.mark.parametrize("delta", sorted(DELTA_KERNELS))
 def test_ghost_rows_give_wall_velocity_at_the_wall(delta):
-    scene = channel_scene("couette", top_wall_velocity="3 mm/s", bottom_wall_velocity="-1 mm/s")
+    scene = channel_scene("couette", flow={"top_wall_velocity": "3 mm/s",
+                                           "bottom_wall_velocity": "-1 mm/s"})
     sim = ibframe.build(scene)
     rng = np.random.default_rng(3)
     g = sim.solver.ib_grid
@@ -105,7 +92,7 @@ def test_ghost_rows_give_wall_velocity_at_the_wall(delta):
 
 
 def test_marker_outside_channel_is_an_error():
-    sim = ibframe.build(channel_scene("none"))
+    sim = ibframe.build(channel_scene())
     cpl = sim.coupling
     with pytest.raises(ibframe.SimulationError, match="marker 1: y = .* outside the channel"):
         cpl.spread(np.array([[1e-6, 5e-6], [1e-6, 16.5e-6]]), np.zeros((2, 2)))
@@ -114,11 +101,9 @@ def test_marker_outside_channel_is_an_error():
 def test_float32_matches_float64():
     r = {}
     for prec in ("float64", "float32"):
-        sim = ibframe.build(channel_scene("wall_shear_rate", wall_shear_rate="1100 1/s")
-                            if prec == "float64" else ibframe.load_scene(
-                                ibframe.scene.scene_to_dict(channel_scene(
-                                    "wall_shear_rate", wall_shear_rate="1100 1/s"))
-                                | {"lbm": {"precision": "float32"}}))
+        sim = ibframe.build(channel_scene(lbm={"precision": prec},
+                                          flow={"drive": "wall_shear_rate",
+                                                "wall_shear_rate": "1100 1/s"}))
         for _ in range(200):
             sim.solver.step(None, want_velocity=False)
         r[prec] = sim.solver.fields()["velocity"]

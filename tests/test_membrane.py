@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from structures import _kernels
-from structures.membrane import PLATELET_DEFAULTS, RBC_DEFAULTS, CellParams, MembraneSet
+from structures.membrane import (PLATELET_DEFAULTS, RBC_DEFAULTS, TENSION_LAWS, CellParams,
+                                 MembraneSet)
 from structures.shapes import biconcave_curve, perimeter, rest_shape, self_intersects, signed_area
 
 H = 1.0 / 7.0 * 1e-6  # the seed's lattice spacing [m]
@@ -47,15 +48,17 @@ def test_rest_shape_is_force_free():
                                             + 2 * RBC_DEFAULTS["area_modulus"])
 
 
-@pytest.mark.parametrize("which", ["skalak", "hooke", "bending"])
+@pytest.mark.parametrize("which", [*TENSION_LAWS, "bending"])
 def test_forces_are_minus_the_energy_gradient(which):
+    """Each tension law alone (every marker on that law's kernel branch, bending off), and
+    bending alone (tensions off)."""
     m, X = cells(0.05, seed=1)
     if which == "bending":
         m.c1[:] = 0.0
         m.c2[:] = 0.0
     else:
         m.EB[:] = 0.0
-        m.law[:] = 0 if which == "skalak" else 1
+        m.law[:] = TENSION_LAWS[which].code
     F = m.forces(X).copy()
     rng = np.random.default_rng(2)
     idx = rng.choice(m.n_markers, 25, replace=False)

@@ -1,27 +1,24 @@
 """Random packing of cells to a target hematocrit, and the run's random-number generator: the
 same scene and seed give the same cells; the generator's state travels in checkpoints."""
-import math
-
 import numpy as np
 import pytest
 
 import ibframe
 from ibframe.errors import SceneError
+from tests.scenes import merged, scene_dict
 
 H = 0.5e-6
 
 
 def packed(seed=1, hct=0.3, platelets=2, gap=None, attempts=None, **extra):
-    raw = {"name": "pk", "seed": seed,
-           "domain": {"length": "40 um", "width": "20 um", "h": f"{H!r} m"},
-           "fluid": {"viscosity": "1.2 cP"},
-           "time": {"dt": "1e-8 s", "duration": "1e-7 s"},
-           "packing": {"hematocrit": hct, "platelets": platelets}, **extra}
-    if gap is not None:
-        raw["packing"]["gap"] = gap
-    if attempts is not None:
-        raw["packing"]["max_attempts"] = attempts
-    return ibframe.build(ibframe.load_scene(raw))
+    """A 40 um by 20 um channel at rest (walls at y = 0 and 20 um), h = 0.5 um, 1.2 cP,
+    dt = 1e-8 s, 10 steps, packed at hematocrit ``hct`` with ``platelets`` platelets; built."""
+    raw = scene_dict("channel", name="pk", seed=seed,
+                     domain={"length": "40 um", "width": "20 um", "h": f"{H!r} m"},
+                     time={"dt": "1e-8 s", "duration": "1e-7 s"},
+                     packing={"hematocrit": hct, "platelets": platelets, "gap": gap,
+                              "max_attempts": attempts})
+    return ibframe.build(ibframe.load_scene(merged(raw, **extra)))
 
 
 def test_packing_reaches_the_hematocrit_without_contacts():

@@ -7,6 +7,7 @@ import pytest
 
 import ibframe
 from ibframe.scene import load_scene, scene_from_dict, scene_to_dict
+from tests.conftest import EXAMPLES
 
 
 def test_units_are_converted_to_si(poiseuille_dict):
@@ -115,7 +116,6 @@ def test_unit_strings_are_never_evaluated(poiseuille_dict):
     ("domain.widht='5 um'", ["domain.widht", "unknown key"]),
 ])
 def test_cli_bad_input_exit_2_one_line_nothing_written(tmp_path, override, words):
-    from tests.conftest import EXAMPLES
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "ibframe.cli", "run", str(EXAMPLES / "poiseuille.toml"),
                         "--set", override, "--output", str(out), "--no-progress"],
@@ -129,11 +129,10 @@ def test_cli_bad_input_exit_2_one_line_nothing_written(tmp_path, override, words
     assert not out.exists()
 
 
-@pytest.mark.parametrize("name", ["poiseuille.toml", "rbc_shear.toml", "whole_blood_40.toml"])
+@pytest.mark.parametrize("name", sorted(p.name for p in EXAMPLES.glob("*.toml")))
 def test_example_scenes_validate(name):
     """Every shipped example is a valid scene (the whole-blood one at the seed's lattice)."""
-    from ibframe.scene import grid_shape, load_scene
-    from tests.conftest import EXAMPLES
+    from ibframe.scene import grid_shape
     sc = load_scene(EXAMPLES / name)
     if name == "whole_blood_40.toml":
         assert grid_shape(sc.domain) == (700, 350) and sc.packing.hematocrit == 0.4

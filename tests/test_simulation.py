@@ -11,19 +11,17 @@ from ibframe import IterationInterval, Model, Simulation, TimeInterval, WallTime
 from ibframe.errors import SceneError
 from ibframe.registry import available_solvers
 from ibframe.scene import Domain, Fluid, Scene, Time, load_scene
+from ibframe.stepping import available_schemes
+from tests.scenes import make_scene, merged, scene_dict
 
 SOLVERS = available_solvers()
 
 
-def couette(solver="lbm", duration="2e-5 s", **sections):
-    raw = {"name": "c", "solver": solver,
-           "domain": {"length": "8 um", "width": "16 um", "h": "1 um"},
-           "fluid": {"viscosity": "1.2 cP"},
-           "flow": {"drive": "couette", "top_wall_velocity": "3 mm/s"},
-           "time": {"dt": "1e-7 s", "duration": duration},
-           "output": {"profile_plot": False}}
-    raw.update(sections)
-    return load_scene(raw)
+def couette(solver="lbm", **sections):
+    """The Couette flow of tests.scenes (8 um by 16 um, h = 1 um, top wall at 3 mm/s, 1.2 cP,
+    dt = 1e-7 s, 200 steps), without the end-of-run profile plot."""
+    return make_scene("couette", solver, **merged({"output": {"profile_plot": False}},
+                                                  **sections))
 
 
 def test_iteration_and_time_schedules_fire_at_their_steps():
@@ -114,7 +112,8 @@ def test_simulation_runs_a_model_built_apart():
 def test_the_scheme_named_seed_is_read_as_explicit():
     s = couette(ib={"scheme": "seed"})
     assert s.ib.scheme == "explicit"
-    with pytest.raises(SceneError, match=r"ib.scheme = 'crank'.*available: explicit, midpoint"):
+    available = ", ".join(available_schemes())
+    with pytest.raises(SceneError, match=rf"ib.scheme = 'crank'.*available: {available}"):
         couette(ib={"scheme": "crank"})
 
 
@@ -131,9 +130,7 @@ def test_python_callers_pass_pint_quantities_or_si_numbers():
                    numbers_in_si=True)
     assert c == a
     with pytest.raises(SceneError, match="domain.length = 8e-06: missing unit"):
-        load_scene({"domain": {"length": 8e-6, "width": "16 um", "h": "1 um"},
-                    "fluid": {"viscosity": "1.2 cP"}, "time": {"dt": "1e-7 s",
-                                                              "duration": "1 s"}})
+        load_scene(scene_dict("couette", domain={"length": 8e-6}))
     with pytest.raises(SceneError, match="wrong unit"):
         couette(fluid={"viscosity": 1.2 * u.meter})
     # the dataclasses built in Python take SI numbers

@@ -4,10 +4,10 @@ import pytest
 
 import ibframe
 from ibframe.delta import DELTA_KERNELS
-from ibframe.scene import scene_to_dict
 from ibframe.registry import available_solvers, get_solver, register_solver, unregister_solver
 from ibframe.structure import Structure, StructureSet
 from tests.minimal_solver import SpectralStokesSolver
+from tests.scenes import make_scene
 from validation.cases import couette, poiseuille
 
 #: a solver written inside the test suite (tests/minimal_solver.py), registered for this module
@@ -28,20 +28,9 @@ def needs_walls(solver):
         pytest.skip(f"{solver} has no walls (supports_walls = False)")
 
 
-def periodic_scene(solver, fx="2e4 N/m^3", fy="-1e4 N/m^3", delta="cosine4"):
-    return ibframe.load_scene({
-        "name": "box", "solver": solver,
-        "domain": {"length": "16 um", "width": "12 um", "h": "1 um", "y_boundary": "periodic"},
-        "fluid": {"viscosity": "1.2 cP", "density": "1 g/cm^3"},
-        "flow": {"drive": "body_force", "body_force": [fx, fy]},
-        "time": {"dt": "1e-7 s", "duration": "2e-5 s"},
-        "ib": {"delta": delta},
-    })
-
-
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_uniform_force_on_periodic_box_gives_F_t_over_rho(solver):
-    sim = ibframe.build(periodic_scene(solver))
+    sim = ibframe.build(make_scene("periodic", solver))     # F = (2e4, -1e4) N/m^3
     for _ in range(30):
         sim.solver.step(None, want_velocity=False)
     u = sim.solver.fields()["velocity"]
@@ -78,7 +67,8 @@ class SyntheticMarkers(Structure):
 def test_marker_forces_give_momentum_sum_F_t(solver, delta):
     """Synthetic marker forces on a periodic box: total momentum grows at exactly sum_k F_k
     (the spread force integrates to the Lagrangian sum, seed after eq. 8)."""
-    scene = periodic_scene(solver, fx="0 N/m^3", fy="0 N/m^3", delta=delta)
+    scene = make_scene("periodic", solver, flow={"body_force": ["0 N/m^3", "0 N/m^3"]},
+                       ib={"delta": delta})
     rng = np.random.default_rng(2)
     X = rng.uniform([0, 0], [16e-6, 12e-6], size=(30, 2))
     F = rng.normal(0, 1e-6, size=(30, 2))  # N/m
@@ -113,13 +103,8 @@ def test_walls_move_the_fluid_at_the_wall_velocity(solver):
     """LBM: ghost rows make the interpolated velocity at the wall equal the wall's. FFT: the
     tethered wall markers move with the wall velocity (slip velocity ~ 0 at steady state)."""
     needs_walls(solver)
-    scene = ibframe.load_scene({
-        "name": "c", "solver": solver,
-        "domain": {"length": "8 um", "width": "16 um", "h": "1 um"},
-        "fluid": {"viscosity": "1.2 cP"},
-        "flow": {"drive": "couette", "top_wall_velocity": "3 mm/s", "bottom_wall_velocity": "-1 mm/s"},
-        "time": {"dt": "1e-7 s", "duration": "1e-4 s"},
-    })
+    scene = make_scene("couette", solver, time={"duration": "1e-4 s"},
+                       flow={"top_wall_velocity": "3 mm/s", "bottom_wall_velocity": "-1 mm/s"})
     sim = ibframe.build(scene)
     sim.run(progress=False, output=False)
     if not sim.solver.wall_markers():             # walls of its own (the LBM's ghost rows)
