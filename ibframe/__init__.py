@@ -13,10 +13,11 @@ platelet motion induced by red blood cells" (Int. J. Numer. Meth. Biomed. Engng.
 from .errors import IbframeError, SceneError, SimulationError
 from .scene import Scene, load_scene
 from .model import Model
-from .simulation import (IterationInterval, Simulation, TimeInterval, WallTimeInterval, build)
+from .simulation import (AtEnd, IterationInterval, Simulation, TimeInterval, WallTimeInterval,
+                         build)
 
 __version__ = "0.1.0"
 
 __all__ = ["IbframeError", "SceneError", "SimulationError", "Scene", "load_scene", "Model",
-           "Simulation", "IterationInterval", "TimeInterval", "WallTimeInterval", "build",
+           "Simulation", "IterationInterval", "TimeInterval", "WallTimeInterval", "AtEnd", "build",
            "__version__"]

@@ -7,9 +7,10 @@ steps that are multiples of round(interval / dt)), and every interval of wall-cl
 (:class:`WallTimeInterval`, checked between chunks of steps). A run's own work is made of the
 same callbacks, added for the run from the scene: the blow-up guard (``ib.guard_interval``, and
 before every frame and checkpoint, so that nothing is saved of a state the guard rejects),
-output frames (``output.interval``), checkpoints (``checkpoint.interval`` / ``wall_interval``)
-and the progress bar. User callbacks (``add_callback``) run after them, and may end the run early
-with :meth:`Simulation.stop`. The profile figure is drawn once, at the end.
+output frames (``output.interval``), checkpoints (``checkpoint.interval`` / ``wall_interval``),
+the progress bar, and the velocity-profile figure (:class:`AtEnd`: once, when the run ends). User
+callbacks (``add_callback``) run after them, and may end the run early with
+:meth:`Simulation.stop`.
 
     sim = ibframe.build(scene)
     angles = []
@@ -80,6 +81,12 @@ class WallTimeInterval:
             raise ValueError(f"WallTimeInterval: seconds must be > 0, got {self.seconds!r}")
 
 
+@dataclasses.dataclass(frozen=True)
+class AtEnd:
+    """Once, after the last step of a run that reached its end time or was ended by
+    :meth:`Simulation.stop` (not after an error or an interrupt)."""
+
+
 @dataclasses.dataclass
 class Callback:
     """``func(simulation)`` on ``schedule``; ``name`` for :meth:`Simulation.remove_callback`."""
@@ -90,6 +97,8 @@ class Callback:
     _last_wall: float = dataclasses.field(default=0.0, repr=False)
 
     def due(self, step: int, dt: float, now: float) -> bool:
+        if isinstance(self.schedule, AtEnd):
+            return False
         if isinstance(self.schedule, WallTimeInterval):
             return now - self._last_wall >= self.schedule.seconds
         return step % self.schedule.period(dt) == 0
@@ -155,6 +164,7 @@ class Simulation:
         self._guarded_step = -1      # the step the guard last passed (guarded once per step)
         self._checkpointed_step = -1
         self._output = None          # (HDF5 path, frames) this simulation has written
+        self._profile_png = None
 
     # -- the model's parts -----------------------------------------------------------------
     scene = property(lambda self: self.model.scene)
@@ -183,10 +193,11 @@ class Simulation:
     def add_callback(self, func, schedule, name: "str | None" = None) -> str:
         """Call ``func(self)`` on ``schedule`` (an IterationInterval, TimeInterval or
         WallTimeInterval) during every later :meth:`run`, after the run's own work at that step
-        (guard, frame, checkpoint). Returns its name (default: func's name, made unique)."""
-        if not isinstance(schedule, (IterationInterval, TimeInterval, WallTimeInterval)):
-            raise TypeError("schedule must be an IterationInterval, TimeInterval or "
-                            f"WallTimeInterval, got {schedule!r}")
+        (guard, frame, checkpoint), or AtEnd. Returns its name (default: func's name, made
+        unique)."""
+        if not isinstance(schedule, (IterationInterval, TimeInterval, WallTimeInterval, AtEnd)):
+            raise TypeError("schedule must be an IterationInterval, TimeInterval, "
+                            f"WallTimeInterval or AtEnd, got {schedule!r}")
         base = name or getattr(func, "__name__", "callback")
         name, k = base, 1
         while name in self.callbacks:
@@ -332,7 +343,7 @@ class Simulation:
                 sc_ = self.solver.step_count
                 chunk = n_steps - done
                 for cb in own + user:
-                    if not isinstance(cb.schedule, WallTimeInterval):
+                    if isinstance(cb.schedule, (IterationInterval, TimeInterval)):
                         k = cb.schedule.period(dt)
                         chunk = min(chunk, k - sc_ % k)
                 self.model.step(chunk)
@@ -371,14 +382,13 @@ class Simulation:
                 self._output = (h5_path, writer.n_frames)
                 writer.close()
         steps = self.solver.step_count - start
+        self._profile_png = None
+        for cb in own + user:                  # the run ended: the AtEnd callbacks, once
+            if isinstance(cb.schedule, AtEnd):
+                cb.func(self)
         err = self.profile_error()
-        png = None
-        if output and sc.output.profile_plot:
-            from .plots import plot_profile
-            y, ux, exact = self.profile()
-            png = plot_profile(y, ux, exact, png_path, title=f"{sc.name}: t = {self.solver.t:.4g} s "
-                               f"({self.solver.name})", error=err)
-        return RunResult(h5_path=h5_path if output else None, profile_png=png, steps=steps,
+        return RunResult(h5_path=h5_path if output else None, profile_png=self._profile_png,
+                         steps=steps,
                          t=self.solver.t, wall_seconds=wall,
                          mlups=self.solver.node_count * steps / max(wall, 1e-12) / 1e6,
                          report=self.solver.report(), profile_error=err,
@@ -399,7 +409,8 @@ class Simulation:
 
     def _run_callbacks(self, writer, directory, output: bool, bar, start_step: int):
         """The run's own callbacks, in the order they act at a step: guard, frame (these two
-        first: they also act at the end of a run), checkpoints, progress bar."""
+        first: they also act at the end of a run), checkpoints, progress bar; and the profile
+        figure at the end."""
         sc = self.scene
         cbs = [Callback(lambda s: s._guard(), IterationInterval(sc.ib.guard_interval), "guard")]
         interval = sc.output.interval if sc.output.interval is not None else sc.time.duration / 10
@@ -430,6 +441,15 @@ class Simulation:
         if bar is not None:
             cbs.append(Callback(lambda s: bar.update(s.solver.step_count - start_step - bar.n),
                                 WallTimeInterval(0.1), "progress"))
+        if output and sc.output.profile_plot:
+            def profile(s):
+                from .plots import plot_profile
+                y, ux, exact = s.profile()
+                s._profile_png = plot_profile(
+                    y, ux, exact, s._output_paths(directory)[1],
+                    title=f"{sc.name}: t = {s.solver.t:.4g} s ({s.solver.name})",
+                    error=s.profile_error())
+            cbs.append(Callback(profile, AtEnd(), "profile"))
         return cbs
 
 

@@ -7,7 +7,7 @@ import pint
 import pytest
 
 import ibframe
-from ibframe import IterationInterval, Model, Simulation, TimeInterval, WallTimeInterval
+from ibframe import AtEnd, IterationInterval, Model, Simulation, TimeInterval, WallTimeInterval
 from ibframe.errors import SceneError
 from ibframe.registry import available_solvers
 from ibframe.scene import Domain, Fluid, Scene, Time, load_scene
@@ -137,3 +137,14 @@ def test_python_callers_pass_pint_quantities_or_si_numbers():
     d = Scene(domain=Domain(length=8e-6, width=16e-6, h=1e-6), fluid=Fluid(viscosity=1.2e-3),
               time=Time(dt=1e-7, duration=2e-5))
     assert d.domain.width == 16e-6 and math.isclose(d.fluid.density, 1000.0)
+
+
+def test_at_end_callbacks_run_once_when_the_run_ends_and_draw_the_profile(tmp_path):
+    sim = ibframe.build(couette(output={"profile_plot": True}))
+    ends = []
+    sim.add_callback(lambda s: ends.append(s.solver.step_count), AtEnd())
+    res = sim.run(progress=False, directory=tmp_path)
+    assert ends == [200]
+    assert res.profile_png is not None and res.profile_png.stat().st_size > 0
+    sim.run(duration=1e-6, progress=False, directory=tmp_path)      # again, once
+    assert ends == [200, 210]
