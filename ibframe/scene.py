@@ -331,10 +331,7 @@ class Scene:
     def options_for(self, solver: str):
         """The options of ``solver`` (its ``[name]`` table; defaults when not given), or None
         for a solver that declares none."""
-        for name, opts in self.solver_sections:
-            if name == solver:
-                return opts
-        return _default_section(solver, "options")
+        return self._section(self.solver_sections, solver, "options")
 
     @property
     def solver_options(self):
@@ -343,15 +340,16 @@ class Scene:
 
     def machine_options_for(self, solver: str):
         """The ``[machine]`` keys of ``solver`` (defaults when not given), or None."""
-        for name, opts in self.machine_sections:
-            if name == solver:
-                return opts
-        return _default_section(solver, "machine_options")
+        return self._section(self.machine_sections, solver, "machine_options")
 
     @property
     def machine_options(self):
         """The chosen solver's ``[machine]`` keys."""
         return self.machine_options_for(self.solver)
+
+    @staticmethod
+    def _section(sections, solver: str, which: str):
+        return dict(sections).get(solver) or _default_section(solver, which)
 
 
 def _section_class(solver: str, which: str):

@@ -138,32 +138,29 @@ def Real(*, gt=None, ge=None, lt=None, le=None):
     return Annotated[float, BeforeValidator(_v)]
 
 
-def Integers(*, gt=None, ge=None, example: str = "16,32,64"):
-    """A non-empty tuple of whole numbers, written ``16,32,64`` on the command line."""
-    what = (f"comma-separated whole numbers {_bounds(gt, ge, None, None)}, e.g. {example}")
+def _number_list(convert, kind: str, what: str, gt, ge):
+    """A non-empty tuple of ``convert``-ed items within the bounds, or 'must be <what>'."""
 
     def _v(v):
         items = _items(v)
-        xs = [_to_int(i) for i in items] if items else None
+        xs = [convert(i) for i in items] if items else None
         if not xs or any(x is None or not _inside(x, gt, ge, None, None) for x in xs):
             _fail(what)
         return tuple(xs)
 
-    return Annotated[tuple[int, ...], BeforeValidator(_v)]
+    return Annotated[tuple[kind, ...], BeforeValidator(_v)]
+
+
+def Integers(*, gt=None, ge=None, example: str = "16,32,64"):
+    """A non-empty tuple of whole numbers, written ``16,32,64`` on the command line."""
+    return _number_list(_to_int, int, f"comma-separated whole numbers "
+                        f"{_bounds(gt, ge, None, None)}, e.g. {example}", gt, ge)
 
 
 def Reals(*, gt=None, ge=None, unit: str = "", example: str = "1,2"):
     """A non-empty tuple of finite numbers (in ``unit``, written without it)."""
-    what = (f"comma-separated numbers {_bounds(gt, ge, None, None, unit)}, e.g. {example}")
-
-    def _v(v):
-        items = _items(v)
-        xs = [_to_float(i) for i in items] if items else None
-        if not xs or any(x is None or not _inside(x, gt, ge, None, None) for x in xs):
-            _fail(what)
-        return tuple(xs)
-
-    return Annotated[tuple[float, ...], BeforeValidator(_v)]
+    return _number_list(_to_float, float, f"comma-separated numbers "
+                        f"{_bounds(gt, ge, None, None, unit)}, e.g. {example}", gt, ge)
 
 
 def Time(*, gt=None, ge=None, lt=None, le=None):
@@ -294,11 +291,13 @@ def parse_options(cls, values: Mapping[str, Any], kind: str = "case"):
 
 
 def option_usage(cls) -> list[str]:
-    """One line per option: flag, default, description (the field's docstring)."""
-    fields = getattr(cls, "__pydantic_fields__", {})
+    """One line per option: flag, default, description (the field's docstring, from the class
+    that declares it: pydantic reads docstrings only from a class's own source)."""
     out = []
     for f in dataclasses.fields(cls):
-        doc = getattr(fields.get(f.name), "description", None) or ""
+        doc = next((d for k in cls.__mro__
+                    if (d := getattr(getattr(k, "__pydantic_fields__", {}).get(f.name),
+                                     "description", None))), "")
         doc = " ".join(doc.split())
         out.append(f"  {flag(f.name):22s} {doc}")
     return out

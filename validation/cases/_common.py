@@ -20,6 +20,7 @@ from ibframe.scene import load_scene
 from ibframe.simulation import build
 from solvers.fftns.solver import TETHER_DT_COEFF
 
+from ..base import Choice, Integers, Real, SolverName, options
 from ..plots import plot_convergence, plot_temporal_convergence
 
 # The plasma of Crowl & Fogelson 2010 (section 3), shared by every case: the numbers the cases
@@ -228,3 +229,22 @@ def shear_cell_scene(name, solver, shear_rate, dt, duration, cell, n=70, **secti
            "cells": [{"center": [f"{L / 2!r} m", f"{L / 2!r} m"], **cell}]}
     raw.update(sections)
     return raw
+
+
+@options
+class ChannelOptions:
+    """The options of the channel cases (poiseuille, couette); each case sets its own ``time``."""
+
+    solver: SolverName() = "lbm"
+    """Fluid solver (a registered one: lbm, fftns). Default lbm."""
+    resolutions: Integers(ge=4) = (16, 32, 64)
+    """Rows across the channel, one run each, e.g. 16,32,64 (the default)."""
+    tau: Real(gt=0.5) = 1.0
+    """LBM relaxation time kept fixed under refinement; sets dt = (tau - 1/2) h^2 / (3 nu) for
+    every solver (dimensionless, > 1/2). Default 1."""
+    collision: Choice("bgk", "trt") = "bgk"
+    """LBM collision operator: bgk or trt (magic 3/16). Default bgk."""
+    time: Real(gt=0) = 1.0
+    """End time in units of the diffusion time W^2/nu (dimensionless)."""
+    precision: Choice("float64", "float32") = "float64"
+    """LBM storage precision: float64 or float32. Default float64."""

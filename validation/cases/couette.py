@@ -6,26 +6,16 @@ resolutions, and its observed order of convergence.
 """
 from __future__ import annotations
 
-from ..base import Case, Choice, Integers, Real, SolverName, options
-from ._common import CaseResult, channel_convergence, convergence_figure, convergence_summary
+from ..base import Case, Real, options
+from ._common import (ChannelOptions, CaseResult, channel_convergence, convergence_figure,
+                      convergence_summary)
 
 
 @options
-class Options:
-    solver: SolverName() = "lbm"
-    """Fluid solver (a registered one: lbm, fftns). Default lbm."""
-    resolutions: Integers(ge=4) = (16, 32, 64)
-    """Rows across the channel, one run each, e.g. 16,32,64 (the default)."""
-    tau: Real(gt=0.5) = 1.0
-    """LBM relaxation time kept fixed under refinement; sets dt = (tau - 1/2) h^2 / (3 nu) for
-    every solver (dimensionless, > 1/2). Default 1."""
-    collision: Choice("bgk", "trt") = "bgk"
-    """LBM collision operator: bgk or trt (magic 3/16). Default bgk."""
+class Options(ChannelOptions):
     time: Real(gt=0) = 0.1
     """End time in units of the diffusion time W^2/nu (dimensionless). Default 0.1 (inside the
     start-up transient)."""
-    precision: Choice("float64", "float32") = "float64"
-    """LBM storage precision: float64 or float32. Default float64."""
 
 
 def measure(options: Options) -> CaseResult:
