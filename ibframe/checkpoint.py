@@ -1,6 +1,7 @@
 """Checkpoints: the complete state of a run in one HDF5 file, written atomically.
 
 Layout: attrs ``scene`` (JSON), ``step``, ``t`` [s], ``frames`` (output frames written so far),
+``wall_seconds`` (wall time of the run's legs up to this state),
 ``ibframe_version``, ``git_revision``, ``rng_state`` (JSON of the run's numpy bit-generator
 state); group /solver (the solver's :meth:`state`, arrays and
 scalars as attrs) and /structures (``X`` marker positions [m], ``U`` last marker velocities).
@@ -19,9 +20,10 @@ import numpy as np
 from .errors import SceneError, SimulationError
 
 
-def save_checkpoint(path, scene_json: str, model, frames: int) -> Path:
+def save_checkpoint(path, scene_json: str, model, frames: int, wall_seconds: float = 0.0) -> Path:
     """Write ``model.state()`` (:class:`ibframe.model.Model`) and the scene to ``path``
-    atomically; ``frames`` : output frames written so far."""
+    atomically; ``frames`` : output frames written so far; ``wall_seconds`` : wall time the
+    run has taken to reach this state, all its legs together [s]."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     state = model.state()
@@ -31,6 +33,7 @@ def save_checkpoint(path, scene_json: str, model, frames: int) -> Path:
             from .io import git_revision, package_version
             f.attrs.update({"scene": scene_json, "step": model.step_count, "t": model.t,
                             "frames": frames, "solver": model.solver.name,
+                            "wall_seconds": float(wall_seconds),
                             "ibframe_version": package_version(), "git_revision": git_revision()})
             if state["rng_state"] is not None:
                 f.attrs["rng_state"] = json.dumps(state["rng_state"])
@@ -59,7 +62,7 @@ def save_checkpoint(path, scene_json: str, model, frames: int) -> Path:
 
 def load_checkpoint(path) -> dict:
     """Read a checkpoint into {'scene', 'step', 't', 'frames', 'solver' (its name),
-    'solver_state', 'X', 'U', 'rng_state'} (the last four: what :meth:`Model.load_state` takes,
+    'wall_seconds', 'solver_state', 'X', 'U', 'rng_state'} (the last four: what :meth:`Model.load_state` takes,
     with 'solver_state' as its 'solver')."""
     path = Path(path)
     try:
@@ -71,6 +74,7 @@ def load_checkpoint(path) -> dict:
             out["solver_state"] = st
             out["X"] = f["structures/X"][...]
             out["U"] = f["structures/U"][...] if "U" in f["structures"] else None
+            out["wall_seconds"] = float(f.attrs.get("wall_seconds", 0.0))
             rs = f.attrs.get("rng_state")
             out["rng_state"] = None if rs is None else json.loads(rs)
     except (OSError, KeyError) as exc:

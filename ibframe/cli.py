@@ -1,16 +1,73 @@
-"""Command line: ``ibframe run | validate | bench``.
+"""Command line: ``ibframe run | plot | validate | bench | list``.
 
-Errors the framework raises on purpose (bad scene values, unstable runs) are printed as one line
-``error: ...`` with exit code 2, without a traceback.
+Errors the framework raises on purpose (bad scene values, bad options, unstable runs, files that
+cannot be read or written) are printed as one line ``error: ...`` with exit code 2, without a
+traceback. Output piped into a command that stops reading (``| head``) ends quietly: the rest of
+the output is dropped and the work itself (a run and its files) goes on to its end.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shlex
 import sys
 from pathlib import Path
 
 from .errors import IbframeError
+
+
+#: an output estimate above this many bytes is warned about before a run
+LARGE_OUTPUT_BYTES = 2 * 1024 ** 3
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+
+
+def _header(sim, scene, args) -> None:
+    """The lines printed before a run: solver numbers, threads, steps and end time, output."""
+    import shutil
+
+    from .scene import steps_of
+    head = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
+                     for k, v in sim.solver.headline().items() if v is not None)
+    how = ("automatic: the cores other processes leave free, rechecked every second"
+           if scene.machine.threads == 0 else "machine.threads")
+    print(f"ibframe: scene '{scene.name}' ({head}); {sim.threads} thread(s) ({how})")
+    n, end, whole = steps_of(scene)
+    d, dt = scene.time.duration, scene.time.dt
+    line = f"ibframe: {n} steps of {dt:.4g} s to t = {end:.6g} s"
+    if args.restart:
+        ck = sim.check_checkpoint(args.restart)    # a one-line error before any work
+        line += f", continuing from step {ck['step']} (t = {ck['t']:.6g} s)"
+    if not whole:
+        line += (f" (time.duration = {d:.6g} s is {d / dt:.6g} steps: the run ends at the next "
+                 "whole step)")
+    print(line)
+    if not args.restart:
+        frames, size = sim.output_estimate()
+        out = sim._output_paths(args.output)[0]
+        print(f"ibframe: output: {frames} frames, about {_size(size)}, in {out.parent}")
+        free = None
+        try:
+            probe = out.parent if out.parent.exists() else Path(".")
+            free = shutil.disk_usage(probe).free
+        except OSError:
+            pass
+        if size > LARGE_OUTPUT_BYTES or (free is not None and size > 0.5 * free):
+            what = (f"more than {_size(LARGE_OUTPUT_BYTES)}" if size > LARGE_OUTPUT_BYTES
+                    else f"more than half the {_size(free)} free there")
+            print(f"warning: the output will be about {_size(size)} ({frames} frames), {what}; "
+                  "raise output.interval or drop fields (output.fields) to write less",
+                  file=sys.stderr)
+        old = sim.previous_outputs(args.output)
+        if old:
+            print(f"ibframe: replacing the {len(old)} file(s) an earlier run of "
+                  f"'{sim._stem()}' left in {out.parent}", file=sys.stderr)
 
 
 def _cmd_run(args) -> int:
@@ -19,33 +76,44 @@ def _cmd_run(args) -> int:
 
     import warnings
 
-    scene = load_scene(args.scene, overrides=args.set or (), solver=args.solver)
+    overrides = list(args.set or [])
+    if args.threads is not None:
+        overrides.append(f"machine.threads={args.threads}")
+    scene = load_scene(args.scene, overrides=overrides, solver=args.solver)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # printed below, once, as one line each
         sim = build(scene)
     for w in sim.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    head = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
-                     for k, v in sim.solver.headline().items() if v is not None)
-    print(f"ibframe: scene '{scene.name}' ({head}); {sim.threads} thread(s)")
+    _header(sim, scene, args)
     from .simulation import Interrupted
     try:
         res = sim.run(progress=not args.no_progress, directory=args.output, restart=args.restart)
     except Interrupted as exc:
-        extra = "".join(f" --set {s}" for s in (args.set or []))
+        extra = "".join(f" --set {shlex.quote(s)}" for s in (args.set or []))
+        extra += f" --threads {args.threads}" if args.threads is not None else ""
         extra += f" --solver {args.solver}" if args.solver else ""
         extra += f" --output {args.output}" if args.output else ""
         print(f"ibframe: {str(exc).split('; resume with')[0]}; resume with: ibframe run "
               f"{args.scene}{extra} --restart {exc.checkpoint}", file=sys.stderr)
         return 130
+    legs = (f"; {res.wall_seconds_total:.2f} s with the earlier legs"
+            if res.wall_seconds_total > res.wall_seconds * (1 + 1e-6) + 1e-3 else "")
     print(f"ibframe: {res.steps} steps to t = {res.t:.6g} s in {res.wall_seconds:.2f} s "
-          f"({res.mlups:.1f} MLUPS)")
+          f"({res.mlups:.1f} MLUPS{legs})")
+    for step, n, other in res.thread_changes:
+        print(f"ibframe: threads -> {n} at step {step} (other processes kept {other:.2g} "
+              "core(s) busy)")
     for what, value in sim.solver.diagnostics().items():
         print(f"ibframe: {what} = {value:.3g}")
     if res.profile_error is not None:
-        what = "the cell-free analytic one" if scene.cells else "the analytic one"
-        print(f"ibframe: relative L2 error of the velocity profile against {what}: "
-              f"{res.profile_error:.3g}")
+        if scene.cells:   # cells change the flow: the analytic profile is only a reference
+            print("ibframe: relative L2 difference of the velocity profile from the cell-free "
+                  f"analytic one (not an error: the cells change the flow): "
+                  f"{res.profile_error:.3g}")
+        else:
+            print("ibframe: relative L2 error of the velocity profile against the analytic "
+                  f"one: {res.profile_error:.3g}")
     for name, rep in (res.structures or {}).items():
         items = ", ".join(f"{k} = {v:.3g}" if isinstance(v, float) else f"{k} = {v}"
                           for k, v in rep.items())
@@ -53,6 +121,9 @@ def _cmd_run(args) -> int:
     print(f"ibframe: wrote {res.h5_path}")
     if res.profile_png is not None:
         print(f"ibframe: wrote {res.profile_png}")
+    if res.checkpoint is not None:
+        print(f"ibframe: end state in {res.checkpoint} (to extend the run: ibframe run "
+              f"{args.scene} --restart {res.checkpoint} --set time.duration='...')")
     return 0
 
 
@@ -63,8 +134,8 @@ def _flag_values(tokens, where: str) -> dict:
     i = 0
     while i < len(tokens):
         tok = tokens[i]
-        if tok in ("-h", "--help", "--list"):
-            out["list" if tok == "--list" else "help"] = True
+        if tok in ("-h", "--help", "--list", "--no-progress"):
+            out[{"--list": "list", "--no-progress": "no_progress"}.get(tok, "help")] = True
             i += 1
             continue
         if not tok.startswith("--") or len(tok) == 2:
@@ -112,10 +183,60 @@ def _app_options(app, values: dict, where: str):
         raise IbframeError(f"{where}: {exc}") from None
 
 
+def _plain(obj):
+    """A JSON-ready copy of ``obj``: numpy scalars and arrays as numbers and lists, tuples as
+    lists, paths as text, and NaN and infinities as null (standard JSON has no NaN)."""
+    import math
+
+    import numpy as np
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, Path):
+        return str(obj)
+    return str(obj)
+
+
+def json_text(result) -> str:
+    """``result`` as standard JSON text (no NaN: see :func:`_plain`)."""
+    return json.dumps(_plain(result), indent=1, allow_nan=False)
+
+
+def _check_writable(path: Path, flag: str) -> None:
+    """One-line error before any work when ``path`` (a file to write) cannot be written."""
+    d = path.parent
+    probe = d
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise IbframeError(f"{flag} {str(path)!r}: {str(probe)!r} is a file, not a folder")
+    if not os.access(probe, os.W_OK):
+        raise IbframeError(f"{flag} {str(path)!r}: the folder {str(probe)!r} cannot be written")
+    if path.is_dir():
+        raise IbframeError(f"{flag} {str(path)!r}: is a folder; give a file name")
+
+
 def _write_json(result: dict, path: Path) -> str:
-    text = json.dumps(result, indent=1, default=float)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
+    """Write ``result`` as standard JSON to ``path`` atomically (a temporary file renamed)."""
+    text = json_text(result)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise IbframeError(f"--json {str(path)!r}: cannot be written ({exc.strerror})") from None
     return text
 
 
@@ -131,6 +252,7 @@ def _app_and_options(group: str, args, name, command: str, what: str, usage: str
     if values.pop("list", False):
         _print_list(group)
         return None
+    args.no_progress = bool(values.pop("no_progress", False)) or getattr(args, "no_progress", False)
     if values.pop("help", False):
         print(f"usage: ibframe {command} {name} {usage}\n{app.description}\noptions of this "
               f"{what}:")
@@ -150,12 +272,27 @@ def _cmd_validate(args) -> int:
     if got is None:
         return 0
     case, opts, (json_arg, png_arg) = got
-    res = case.run(opts)
+    json_path = Path(json_arg) if json_arg else None
+    if json_path is not None:
+        _check_writable(json_path, "--json")
+    if png_arg:
+        _check_writable(Path(png_arg), "--png")
+    rerun = " ".join(["ibframe", "validate", args.case] + [shlex.quote(o) for o in args.options])
+    from .simulation import Interrupted
+    try:
+        execute = getattr(case, "execute", None)
+        res = (execute(opts, progress=not args.no_progress) if execute is not None
+               else case.run(opts))
+    except (KeyboardInterrupt, Interrupted):
+        print(f"error: validate {args.case}: interrupted (a validation keeps no partial "
+              f"results or checkpoints); rerun it with: {rerun}", file=sys.stderr)
+        return 130
     for line in case.summary(res):
         print(line)
     solver = res.get("solver")
-    json_path = Path(json_arg or f"results/validate_{args.case}"
-                     + (f"_{solver}" if solver else "") + ".json")
+    if json_path is None:
+        json_path = Path(f"results/validate_{args.case}" + (f"_{solver}" if solver else "")
+                         + ".json")
     _write_json(res, json_path)
     print(f"wrote {json_path}")
     for p in case.figure(res, Path(png_arg) if png_arg else json_path.with_suffix(".png")):
@@ -175,8 +312,10 @@ def _cmd_bench(args) -> int:
     bench, opts, (json_arg, png_arg) = got
     if png_arg is not None:
         raise IbframeError(f"bench {args.name}: --png is not an option of a benchmark")
+    if json_arg:
+        _check_writable(Path(json_arg), "--json")
     res = bench.run(opts)
-    print(json.dumps(res, indent=1, default=float))
+    print(json_text(res))
     if json_arg:
         p = Path(json_arg)
         _write_json(res, p)
@@ -185,18 +324,56 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from .plots import plot_run
+    from .plots import cmd_plot
+    return cmd_plot(args)
 
-    if not Path(args.run).is_file():
-        raise IbframeError(f"plot: {args.run!r} is not a file")
-    times = [float(t) for t in args.times.split(",")] if args.times else None
-    for p in plot_run(args.run, out_dir=args.output, times=times, gif=args.gif, field=args.field):
-        print(f"wrote {p}")
+
+def _first_line(obj) -> str:
+    doc = (getattr(obj, "__doc__", None) or "").strip()
+    return doc.splitlines()[0].rstrip(".") if doc else ""
+
+
+def catalogue() -> dict:
+    """What this installation offers, by kind: {kind: {name: one line}} (``ibframe list``)."""
+    from . import scene as sc
+    from .delta import DELTA_KERNELS
+    from .registry import BENCHMARKS, CASES, available, available_solvers, get_solver, lookup
+    from .stepping import available_schemes, get_scheme
+    def line(obj):
+        return getattr(obj, "description", "") or _first_line(obj)
+    out = {"solvers": {n: line(get_solver(n)) for n in available_solvers()},
+           "IB schemes (ib.scheme)": {n: line(get_scheme(n)) for n in available_schemes()},
+           "delta kernels (ib.delta)": {n: f"{k.support}-point: {k.description}"
+                                        for n, k in sorted(DELTA_KERNELS.items())}}
+    for name in available_solvers():
+        opts = get_solver(name).options
+        for field, values in sorted(getattr(opts, "CHOICES", {}).items()):
+            out[f"{field} models ({name}.{field})"] = dict(values)
+    out["cell kinds ([[cells]] kind)"] = dict(sc.CELL_KINDS)
+    out["flow drives (flow.drive)"] = dict(sc.FLOW_DRIVES)
+    out["validation cases (ibframe validate)"] = {n: lookup(CASES, n).description
+                                                  for n in available(CASES)}
+    out["benchmarks (ibframe bench)"] = {n: lookup(BENCHMARKS, n).description
+                                         for n in available(BENCHMARKS)}
+    return out
+
+
+def _cmd_list(args) -> int:
+    for kind, items in catalogue().items():
+        print(f"{kind}:")
+        for name, line in items.items():
+            print(f"  {name:18s} {line}")
     return 0
 
 
+def _version() -> str:
+    from .io import git_revision, package_version
+    return f"ibframe {package_version()} (git {git_revision()})"
+
+
 def make_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ibframe", description="2D immersed-boundary blood flow")
+    p = _ArgumentParser(prog="ibframe", description="2D immersed-boundary blood flow")
+    p.add_argument("--version", action="version", version=_version())
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scene file")
@@ -205,6 +382,9 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                    help="override a scene value, e.g. --set time.dt='1e-8 s' (repeatable)")
     r.add_argument("--output", help="output folder (default: the scene's output.directory)")
+    r.add_argument("--threads", type=_threads_arg, metavar="N",
+                   help="threads (machine.threads): 0 = automatic (the default), "
+                   f"1..{_cores()} = exactly that many")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--restart", metavar="CHECKPOINT",
                    help="continue from a checkpoint (the output file is appended to)")
@@ -222,12 +402,13 @@ def make_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=_cmd_validate)
 
     pl = sub.add_parser("plot", help="draw a run: flow and cell outlines, optionally a GIF")
-    pl.add_argument("run", help="the run's HDF5 file")
-    pl.add_argument("--times", help="comma-separated times [s] of the snapshots (nearest frames)")
-    pl.add_argument("--gif", action="store_true", help="also write an animation of all frames")
-    pl.add_argument("--field", default="speed", choices=["speed", "ux"])
-    pl.add_argument("--output", help="folder for the figures (default: beside the HDF5 file)")
+    from .plots import add_plot_arguments
+    add_plot_arguments(pl)
     pl.set_defaults(func=_cmd_plot)
+
+    ls = sub.add_parser("list", help="what this installation offers: solvers, IB schemes, "
+                        "delta kernels, models, cell kinds, drives, cases, benchmarks")
+    ls.set_defaults(func=_cmd_list)
 
     b = sub.add_parser(
         "bench", help="run a benchmark (ibframe bench --list)",
@@ -243,8 +424,70 @@ def make_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _cores() -> int:
+    from .threads import cores
+    return cores()
+
+
+def _threads_arg(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= _cores():
+        raise argparse.ArgumentTypeError(f"{text!r}: must be 0 (automatic) or 1..{_cores()} "
+                                         "(this machine's cores)")
+    return n
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse's usage errors as one line ``error: ...`` with exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message}\n")
+
+
+def _quiet_broken_pipe() -> None:
+    """The reader of stdout has gone (``| head``): send the rest of the output nowhere."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+class _PipeSafe:
+    """stdout that, once its reader has gone, drops the rest of the output instead of raising
+    BrokenPipeError in the middle of a command (a run goes on and writes its files)."""
+
+    def __init__(self, stream):
+        self._s = stream
+
+    def write(self, text):
+        try:
+            return self._s.write(text)
+        except BrokenPipeError:
+            _quiet_broken_pipe()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._s.flush()
+        except BrokenPipeError:
+            _quiet_broken_pipe()
+
+    def __getattr__(self, name):
+        return getattr(self._s, name)
+
+
 def main(argv=None) -> int:
-    args = make_parser().parse_args(argv)
+    try:
+        args = make_parser().parse_args(argv)
+    except SystemExit as exc:          # --help, --version and usage errors
+        return int(exc.code or 0)
+    real = sys.stdout
+    if not isinstance(real, _PipeSafe):
+        sys.stdout = _PipeSafe(real)
     try:
         return args.func(args)
     except IbframeError as exc:
@@ -253,6 +496,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    finally:
+        try:
+            sys.stdout.flush()
+        except (BrokenPipeError, ValueError):
+            _quiet_broken_pipe()
+        sys.stdout = real
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ class FluidSolver(abc.ABC):
     Attributes every solver sets
     ----------------------------
     name : str             registry name.
+    description : str      one line of what it is (``ibframe list``).
     ib_grid : IBGrid       grid on which forces are spread and velocities interpolated.
     dt : float             time step [s].
     t : float              simulated time of the state [s].
@@ -44,6 +45,7 @@ class FluidSolver(abc.ABC):
     """
 
     name: str = "abstract"
+    description: str = ""
     #: the dataclass of the solver's scene table ``[name]`` (made with
     #: :func:`ibframe.scene.scene_dataclass`, a docstring and unit under each field), or None;
     #: the scene loader validates the table with it and :meth:`from_scene` reads it as

@@ -24,11 +24,22 @@ With cells (one entry per output frame, same times as /frames/time):
 
 Each dataset carries a ``units`` attribute. Frames are appended as the run goes and the file is
 flushed after each frame, so a frame once written survives a crash of the run.
+
+Watching a run: from its first frame on, the file is in HDF5's single-writer/multiple-reader
+(SWMR) mode, so another process can read the frames written so far while the run goes on:
+``h5py.File(path, "r", swmr=True)`` (call ``dataset.refresh()`` to see newer frames; the frame
+axis of the datasets may differ by one while a frame is being appended). A run that ended
+normally (or by Ctrl-C) closes the file, which plain ``h5py.File(path)`` then opens. A run killed
+outright leaves the file marked "open for writing": ``swmr=True`` readers still read it, and
+``ibframe run --restart`` clears the mark (:func:`clear_swmr_mark`) once it has checked that the
+process that wrote it is gone.
 """
 from __future__ import annotations
 
 import datetime
 import json
+import os
+import socket
 import subprocess
 from pathlib import Path
 
@@ -65,6 +76,103 @@ def git_revision() -> str:
 _FIELD_UNITS = {"velocity": "m/s", "density": "kg/m^3"}
 
 
+def _lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 ``hashlittle`` (public domain, 2006), the checksum HDF5 puts on its
+    version 2/3 superblocks (HDF5 file format specification, "Superblock", checksum field)."""
+    M = 0xFFFFFFFF
+
+    def rot(x, k):
+        return ((x << k) | (x >> (32 - k))) & M
+
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n + initval) & M
+    i = 0
+    while n - i > 12:
+        a = (a + int.from_bytes(data[i:i + 4], "little")) & M
+        b = (b + int.from_bytes(data[i + 4:i + 8], "little")) & M
+        c = (c + int.from_bytes(data[i + 8:i + 12], "little")) & M
+        a = (a - c) & M; a ^= rot(c, 4); c = (c + b) & M    # noqa: E702  (lookup3 "mix")
+        b = (b - a) & M; b ^= rot(a, 6); a = (a + c) & M    # noqa: E702
+        c = (c - b) & M; c ^= rot(b, 8); b = (b + a) & M    # noqa: E702
+        a = (a - c) & M; a ^= rot(c, 16); c = (c + b) & M   # noqa: E702
+        b = (b - a) & M; b ^= rot(a, 19); a = (a + c) & M   # noqa: E702
+        c = (c - b) & M; c ^= rot(b, 4); b = (b + a) & M    # noqa: E702
+        i += 12
+    tail = data[i:] + bytes(12 - (n - i))
+    if n - i == 0:
+        return c
+    a = (a + int.from_bytes(tail[0:4], "little")) & M
+    b = (b + int.from_bytes(tail[4:8], "little")) & M
+    c = (c + int.from_bytes(tail[8:12], "little")) & M
+    c ^= b; c = (c - rot(b, 14)) & M                        # noqa: E702  (lookup3 "final")
+    a ^= c; a = (a - rot(c, 11)) & M                        # noqa: E702
+    b ^= a; b = (b - rot(a, 25)) & M                        # noqa: E702
+    c ^= b; c = (c - rot(b, 16)) & M                        # noqa: E702
+    a ^= c; a = (a - rot(c, 4)) & M                         # noqa: E702
+    b ^= a; b = (b - rot(a, 14)) & M                        # noqa: E702
+    c ^= b; c = (c - rot(b, 24)) & M                        # noqa: E702
+    return c
+
+
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _superblock(path):
+    """(bytes of the version 2/3 superblock at offset 0, its length) or None."""
+    with open(path, "rb") as fh:
+        head = fh.read(64)
+    if len(head) < 16 or head[:8] != _SIGNATURE or head[8] not in (2, 3):
+        return None
+    n = 12 + 4 * head[9] + 4          # fixed fields, four addresses, checksum
+    return head[:n], n
+
+
+def superblock_checksum_ok(path) -> bool:
+    """Whether the stored checksum of a version 2/3 superblock matches :func:`_lookup3`."""
+    sb = _superblock(path)
+    if sb is None:
+        return False
+    data, n = sb
+    return int.from_bytes(data[n - 4:n], "little") == _lookup3(data[:n - 4])
+
+
+def clear_swmr_mark(path) -> bool:
+    """Clear the "file open for writing" flags that a SWMR writer killed before it closed the
+    file leaves in the superblock (what HDF5's ``h5clear -s`` does: the consistency-flags byte
+    set to 0 and the superblock checksum recomputed). Call only when the writer is gone.
+    Returns whether anything was changed."""
+    sb = _superblock(path)
+    if sb is None or sb[0][11] == 0:
+        return False
+    data, n = bytearray(sb[0]), sb[1]
+    data[11] = 0
+    data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
+    with open(path, "r+b") as fh:
+        fh.write(bytes(data))
+        fh.flush()
+        os.fsync(fh.fileno())
+    return True
+
+
+def _writer_alive(path) -> "int | None":
+    """The process id of the run that is writing ``path`` if it is still alive on this host."""
+    import socket
+    try:
+        with h5py.File(path, "r", swmr=True) as f:
+            pid, host = int(f.attrs.get("writer_pid", -1)), str(f.attrs.get("writer_host", ""))
+    except (OSError, ValueError):
+        return None
+    if pid <= 0 or host != socket.gethostname() or pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        return pid
+    return pid
+
+
 class OutputWriter:
     """Appends frames of Eulerian fields to one HDF5 file.
 
@@ -80,10 +188,14 @@ class OutputWriter:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.f = h5py.File(self.path, "w")
+            self.f = h5py.File(self.path, "w", libver="latest")
         except OSError as exc:
             raise SimulationError(f"output file {str(self.path)!r}: cannot be written ({exc})") from None
+        self._swmr = False
         f = self.f
+        f.attrs["writer_pid"] = os.getpid()
+        f.attrs["writer_host"] = socket.gethostname()
+        f.attrs["wall_seconds"] = 0.0
         f.attrs["ibframe_version"] = package_version()
         f.attrs["git_revision"] = git_revision()
         f.attrs["solver"] = solver_name
@@ -117,10 +229,25 @@ class OutputWriter:
         after a checkpoint, before a crash, are dropped so none is duplicated)."""
         self = cls.__new__(cls)
         self.path = Path(path)
+        self._swmr = False
         try:
-            self.f = h5py.File(self.path, "a")
+            self.f = h5py.File(self.path, "a", libver="latest")
         except OSError as exc:
-            raise SimulationError(f"output file {str(self.path)!r}: cannot be reopened ({exc})") from None
+            if "already open for write" not in str(exc):
+                raise SimulationError(f"output file {str(self.path)!r}: cannot be reopened "
+                                      f"({exc})") from None
+            pid = _writer_alive(self.path)
+            if pid is not None:
+                raise SimulationError(f"output file {str(self.path)!r} is being written by "
+                                      f"process {pid}; stop that run first") from None
+            clear_swmr_mark(self.path)       # its writer was killed before it closed the file
+            try:
+                self.f = h5py.File(self.path, "a", libver="latest")
+            except OSError as exc2:
+                raise SimulationError(f"output file {str(self.path)!r}: cannot be reopened "
+                                      f"({exc2})") from None
+        self.f.attrs["writer_pid"] = os.getpid()
+        self.f.attrs["writer_host"] = socket.gethostname()
         fr = self.f["frames"]
         self.fields = tuple(k for k in ("velocity", "density") if k in fr)
         for k in fr:
@@ -133,17 +260,31 @@ class OutputWriter:
         self.f.flush()
         return self
 
+    def _start_swmr(self) -> None:
+        """Switch to SWMR mode (readers in other processes see the frames written so far); no
+        dataset can be created after this, so it is done at the first frame."""
+        if not self._swmr:
+            try:
+                self.f.swmr_mode = True
+            except (OSError, ValueError):
+                pass                        # a file in an older format: no live readers
+            self._swmr = True
+
     def write_frame(self, t: float, step: int, fields: dict) -> None:
         """Append one frame (fields in SI, physical rows only) and flush."""
+        self._start_swmr()
         fr = self.f["frames"]
         n = self.n_frames
         try:
-            for name in ("time", "step") + self.fields:
-                fr[name].resize(n + 1, axis=0)
-            fr["time"][n] = t
-            fr["step"][n] = step
+            # the fields first, the time last: a reader in another process (SWMR) that takes
+            # the frames listed in /frames/time never sees a frame whose fields are not written
             for name in self.fields:
+                fr[name].resize(n + 1, axis=0)
                 fr[name][n] = fields[name]
+            fr["step"].resize(n + 1, axis=0)
+            fr["step"][n] = step
+            fr["time"].resize(n + 1, axis=0)
+            fr["time"][n] = t
             self.f.flush()
         except OSError as exc:
             raise SimulationError(f"output file {str(self.path)!r}: writing frame {n} failed "

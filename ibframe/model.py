@@ -25,12 +25,11 @@ from .structure import StructureSet
 
 
 def set_threads(n: int) -> int:
-    """Set numba's thread count to n (0: all cores; clipped to what numba has); returns it."""
-    import numba
-    n = int(n) if n else numba.config.NUMBA_NUM_THREADS
-    n = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
-    numba.set_num_threads(n)
-    return n
+    """Set numba's thread count for ``machine.threads = n`` (0: automatic, the cores other
+    processes leave free now, :func:`ibframe.threads.auto_threads`; clipped to the cores);
+    returns it."""
+    from .threads import auto_threads, set_numba_threads
+    return set_numba_threads(auto_threads(n))
 
 
 class Model:
@@ -49,6 +48,10 @@ class Model:
 
     def __init__(self, scene: Scene, structures: "StructureSet | None" = None):
         self.scene = scene
+        from .threads import cores
+        if scene.machine.threads > cores():
+            raise SceneError(f"machine.threads = {scene.machine.threads}: this machine has "
+                             f"{cores()} core(s); use 0 (automatic) or 1..{cores()}")
         self.threads = set_threads(scene.machine.threads)
         solver_cls = get_solver(scene.solver)
         if scene.domain.y_boundary == "walls" and not solver_cls.supports_walls:

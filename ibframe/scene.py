@@ -113,6 +113,25 @@ def Number(*, gt=None, ge=None, lt=None, le=None, integer=False):
 # The scene tree
 # ---------------------------------------------------------------------------------------------
 
+#: the values of ``flow.drive``, one line each (``ibframe list``)
+FLOW_DRIVES = {
+    "none": "no drive: the fluid is left to itself (relaxation, decay)",
+    "pressure": "a uniform pressure drop per length, flow.pressure_drop",
+    "wall_shear_rate": "the pressure drop that gives plane Poiseuille flow this wall shear rate "
+                       "(Crowl & Fogelson 2010, section 4.2)",
+    "couette": "walls moving at flow.top_wall_velocity / bottom_wall_velocity (simple shear)",
+    "body_force": "a uniform force density flow.body_force (also on a fully periodic box)",
+}
+
+#: the values of a cell's ``kind``, one line each (``ibframe list``)
+CELL_KINDS = {
+    "rbc": "red blood cell: biconcave rest shape (Crowl & Fogelson 2010, eq. 14-15), Skalak "
+           "tension, Table I moduli",
+    "platelet": "platelet: circular rest shape, 2 um, Hooke tension, Table II moduli",
+    "ellipse": "an elliptical capsule with semi-axes cells.axes (Table II moduli by default)",
+}
+
+
 @scene_dataclass
 class Domain:
     """The physical box: periodic in x; walls (or periodic) in y."""
@@ -141,7 +160,7 @@ class Fluid:
 class Flow:
     """How the flow is driven. Exactly the keys of the chosen ``drive`` may be given."""
 
-    drive: Literal["none", "pressure", "wall_shear_rate", "couette", "body_force"] = "none"
+    drive: Literal[tuple(FLOW_DRIVES)] = "none"
     """'pressure': uniform pressure drop; 'wall_shear_rate': the pressure drop that gives this
     wall shear rate in plane Poiseuille flow; 'couette': moving walls; 'body_force': a uniform
     force density (also on a fully periodic box); 'none': fluid left to itself."""
@@ -191,8 +210,9 @@ class Output:
 
     directory: str = "results"
     """Folder for the outputs (created if missing); relative to the working directory."""
-    name: str = ""
-    """File stem of the outputs; default: the scene's name."""
+    name: Optional[str] = None
+    """File stem of the outputs (a plain file name: it cannot leave ``directory``); default: the
+    scene's name."""
     interval: Optional[Quantity("time", gt=0)] = None
     """Simulated time between saved frames; default: duration / 10."""
     fields: tuple[Literal["velocity", "density"], ...] = ("velocity", "density")
@@ -222,7 +242,7 @@ class Cell:
     S = 1e-1 dyn/cm, EB = 2e-11 dyn cm).
     """
 
-    kind: Literal["rbc", "platelet", "ellipse"]
+    kind: Literal[tuple(CELL_KINDS)]
     """'rbc' (biconcave rest shape, Crowl & Fogelson 2010, eq. 14-15), 'platelet' (circle), 'ellipse'."""
     center: tuple[Quantity("length"), Quantity("length")]
     """Centre (x, y), e.g. ['20 um', '25 um']."""
@@ -277,7 +297,9 @@ class Machine:
     table (its ``machine_options`` dataclass, e.g. the FFT solver's ``fft_backend``)."""
 
     threads: Number(ge=0, integer=True) = 0
-    """Threads of the compiled kernels and of the solvers' own libraries (0: all cores)."""
+    """Threads of the compiled kernels and of the solvers' own libraries. 0 (the default):
+    automatic, as many as the cores other processes leave free, measured at the start and every
+    second of a run (:mod:`ibframe.threads`); N: exactly N (at most the machine's cores)."""
 
 
 @scene_dataclass
@@ -553,6 +575,7 @@ def scene_from_dict(raw: dict, numbers_in_si: bool = False) -> Scene:
                                  "dataclasses in ibframe.scene)")
         solver = raw.get("solver", Scene.__dataclass_fields__["solver"].default)
         _check_solver(solver)
+        given = {name: set(t) for name, t in raw.items() if isinstance(t, dict)}
         raw["solver_sections"], raw["machine_sections"] = _solver_sections(raw, solver)
         try:
             scene = Scene(**raw)
@@ -565,6 +588,10 @@ def scene_from_dict(raw: dict, numbers_in_si: bool = False) -> Scene:
     _check_flow(scene)
     _grid_counts(scene.domain)  # SceneError unless length and width are whole multiples of h
     _check_registries(scene)
+    _check_grid_size(scene)
+    _check_time(scene)
+    _check_output_name(scene)
+    _check_ignored_keys(scene, given)
     return scene
 
 
@@ -621,6 +648,84 @@ def _solver_sections(raw: dict, solver: str):
     if solver not in machine and get_solver(solver).machine_options is not None:
         machine[solver] = get_solver(solver).machine_options()
     return tuple(sections.items()), tuple(machine.items())
+
+
+def _check_grid_size(scene: Scene) -> None:
+    """At least the delta kernel's support of grid cells across each direction: a narrower
+    grid cannot hold one marker's stencil without it overlapping its own periodic image."""
+    from .delta import get_delta
+    support = get_delta(scene.ib.delta).support
+    nx, ny = _grid_counts(scene.domain)
+    for key, n in (("length", nx), ("width", ny)):
+        if n < support:
+            raise SceneError(f"domain.{key} = {getattr(scene.domain, key):.6g} m is {n} grid "
+                             f"spacing{'s' if n != 1 else ''} of domain.h: needs at least "
+                             f"{support} (the support of ib.delta = '{scene.ib.delta}')")
+
+
+def _check_time(scene: Scene) -> None:
+    t = scene.time
+    if t.duration < t.dt * (1 - 1e-9):
+        raise SceneError(f"time.duration = {t.duration:.6g} s: shorter than one time step "
+                         f"(time.dt = {t.dt:.6g} s); it must be >= time.dt")
+
+
+def steps_of(scene: Scene, duration: "float | None" = None) -> tuple[int, float, bool]:
+    """(steps, end time [s], whether ``duration`` (default: time.duration) is a whole number of
+    steps): a run advances a whole number of steps, rounding the duration up."""
+    d = scene.time.duration if duration is None else duration
+    n = max(1, int(math.ceil(d / scene.time.dt - 1e-9)))
+    return n, n * scene.time.dt, abs(n * scene.time.dt - d) <= 1e-9 * d
+
+
+#: what an output file stem may not be or contain (it must stay inside output.directory)
+_BAD_STEM = "a plain file name inside output.directory (not empty, no '/' or '\\', not starting with '.')"
+
+
+def _bad_stem(stem: str) -> bool:
+    return (not stem or stem.strip() != stem or stem.startswith(".") or "/" in stem
+            or "\\" in stem or "\0" in stem or stem in (".", ".."))
+
+
+def _check_output_name(scene: Scene) -> None:
+    if scene.output.name is not None:
+        if _bad_stem(scene.output.name):
+            raise SceneError(f"output.name = {scene.output.name!r}: must be {_BAD_STEM}")
+    elif _bad_stem(scene.name):
+        raise SceneError(f"name = {scene.name!r}: is the outputs' file stem (output.name is not "
+                         f"set), so it must be {_BAD_STEM}; or set output.name")
+
+
+def _resolve(scene: Scene, section, path: str):
+    """The value at a dotted ``path`` of the scene ('domain.y_boundary'), or of ``section``
+    for a bare field name."""
+    if "." not in path:
+        return getattr(section, path)
+    obj = scene
+    for part in path.split("."):
+        obj = scene.options_for(part) if obj is scene and part in dict(scene.solver_sections) \
+            else getattr(obj, part)
+    return obj
+
+
+def _check_ignored_keys(scene: Scene, given: dict) -> None:
+    """A key given (with a value other than its default) in a table whose other settings make it
+    unused is an error, as an unknown key is: a section class lists such keys in ``USED_ONLY_WITH`` (key -> (path, value)), e.g.
+    the LBM's ``trt_magic`` -> ('collision', 'trt')."""
+    for name, opts in scene.solver_sections:
+        if name != scene.solver:
+            continue                  # another solver's table is unused as a whole
+        rules = getattr(type(opts), "USED_ONLY_WITH", {})
+        defaults = {f.name: f.default for f in dataclasses.fields(opts)}
+        for key in sorted(given.get(name, set()) & set(rules)):
+            if getattr(opts, key) == defaults.get(key):
+                continue              # the default written out (a saved scene lists them all)
+            path, want = rules[key]
+            have = _resolve(scene, opts, path)
+            if have != want:
+                where = path if "." in path else f"{name}.{path}"
+                raise SceneError(f"{name}.{key}: used only with {where} = {want!r} (it is "
+                                 f"{have!r}); remove the key or change {where}")
 
 
 def _check_registries(scene: Scene) -> None:

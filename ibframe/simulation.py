@@ -113,7 +113,11 @@ class RunResult:
     per second (millions). report : solver report. profile_error : relative L2 error of the
     x-averaged velocity profile against the analytic one (None if no analytic solution).
     structures : end-of-run reports of the structures. stopped : the reason a callback gave to
-    :meth:`Simulation.stop`, or None when the run reached its end time.
+    :meth:`Simulation.stop`, or None when the run reached its end time. wall_seconds_total :
+    wall time of all the run's legs (restarts and slices) up to its end [s]. threads : numba's
+    thread count at the end; thread_changes : (step, threads, cores busy elsewhere) for each
+    change the automatic thread count made (``machine.threads = 0``). checkpoint : the last
+    checkpoint written (a finished run writes one, so ``--restart`` can extend it), or None.
     """
 
     h5_path: "Path | None"
@@ -126,6 +130,10 @@ class RunResult:
     profile_error: "float | None" = None
     structures: "dict | None" = None
     stopped: "str | None" = None
+    wall_seconds_total: float = 0.0
+    threads: int = 1
+    thread_changes: tuple = ()
+    checkpoint: "Path | None" = None
 
 
 class Interrupted(SimulationError):
@@ -164,6 +172,9 @@ class Simulation:
         self._guarded_step = -1      # the step the guard last passed (guarded once per step)
         self._checkpointed_step = -1
         self._output = None          # (HDF5 path, frames) this simulation has written
+        self._wall_before = 0.0      # wall seconds of the earlier legs (restarts, slices)
+        self._leg_t0 = None          # perf_counter at the start of the current leg
+        self._last_checkpoint = None
         self._profile_png = None
 
     # -- the model's parts -----------------------------------------------------------------
@@ -222,6 +233,42 @@ class Simulation:
         d = Path(directory if directory is not None else self.scene.output.directory)
         return d / f"{self._stem()}.h5", d / f"{self._stem()}_profile.png"
 
+    def previous_outputs(self, directory=None) -> list:
+        """The files an earlier run of this scene's name left in the output folder, which a new
+        run (not a restart) replaces: the HDF5 file and its XDMF sidecar, the profile figure,
+        the checkpoints, and the figures ``ibframe plot`` made of it."""
+        h5 = self._output_paths(directory)[0]
+        d, stem = h5.parent, self._stem()
+        if not d.is_dir():
+            return []
+        found = [p for p in (h5, h5.with_suffix(".xdmf"), d / f"{stem}_profile.png",
+                             d / f"{stem}_cells.png") if p.is_file()]
+        for pattern in (f"{stem}_step*.ckpt.h5", f"{stem}_step*.ckpt.h5.tmp",
+                        f"{stem}_*_t*ms.png", f"{stem}_*.gif", f"{stem}_frame*.png"):
+            found += sorted(p for p in d.glob(pattern) if p.is_file())
+        return found
+
+    def output_estimate(self, duration: "float | None" = None) -> tuple[int, int]:
+        """(frames, bytes) a run of ``duration`` [s] from now (default: to scene.time.duration)
+        will write: the HDF5 frames (fields, and markers and cell diagnostics with cells) plus
+        one checkpoint (the solver's state)."""
+        sc, dt = self.scene, self.solver.dt
+        now = self.solver.step_count
+        end = (now + max(1, int(math.ceil(duration / dt - 1e-9))) if duration is not None
+               else max(1, int(math.ceil(sc.time.duration / dt - 1e-9))))
+        interval = sc.output.interval if sc.output.interval is not None else sc.time.duration / 10
+        k = max(1, int(round(interval / dt)))
+        frames = (end // k - now // k) + (1 if now == 0 else 0) + (0 if end % k == 0 else 1)
+        g = self.solver.ib_grid
+        nodes = len(g.x) * len(g.y[g.interior])
+        per = 16
+        per += sum({"velocity": 2, "density": 1}[f] for f in sc.output.fields) * nodes * 8
+        n_cells = len(sc.cells)
+        if self.cells is not None:
+            per += self.cells.n_markers * 16 + n_cells * 9 * 8
+        state = sum(v.nbytes for v in self.solver.state().values() if hasattr(v, "nbytes"))
+        return int(frames), int(frames * per + state + self.structures.X.nbytes * 2)
+
     def _write(self, writer, fld) -> None:
         writer.write_frame(self.solver.t, self.solver.step_count, fld)
         if self.cells is not None:
@@ -236,16 +283,35 @@ class Simulation:
     def checkpoint(self, directory=None, frames: int = 0) -> Path:
         """Write a checkpoint of the current state (atomically) and prune old ones."""
         from .checkpoint import prune, save_checkpoint
+        wall = self._wall_before + (_time.perf_counter() - self._leg_t0
+                                    if self._leg_t0 is not None else 0.0)
         p = save_checkpoint(self._checkpoint_path(directory), scene_to_json(self.scene),
-                            self.model, frames)
+                            self.model, frames, wall_seconds=wall)
         prune(p.parent, self._stem(), self.scene.checkpoint.keep)
+        self._last_checkpoint = p
         return p
 
     def restore(self, path) -> int:
         """Load a checkpoint into this simulation; returns the number of output frames it had."""
+        ck = self.check_checkpoint(path)
+        try:
+            self.model.load_state({"solver": ck["solver_state"], "X": ck["X"], "U": ck["U"],
+                                   "rng_state": ck["rng_state"]})
+        except ValueError as exc:
+            raise SceneError(f"--restart {str(path)!r}: {exc}") from None
+        self._wall_before = ck["wall_seconds"]
+        return ck["frames"]
+
+    def check_checkpoint(self, path) -> dict:
+        """The checkpoint at ``path`` (:func:`ibframe.checkpoint.load_checkpoint`) if this
+        simulation can continue from it: the same scene but for its output, machine and
+        checkpoint tables and a duration that may have grown; else a one-line SceneError."""
         from .checkpoint import load_checkpoint
         ck = load_checkpoint(path)
         mine, theirs = json.loads(scene_to_json(self.scene)), json.loads(ck["scene"])
+        if ck["solver"] != self.scene.solver:
+            raise SceneError(f"--restart {str(path)!r}: the checkpoint is of a run on the "
+                             f"'{ck['solver']}' solver, this scene runs on '{self.scene.solver}'")
         try:            # a checkpoint written before a scene key was added: fill its default
             theirs = json.loads(scene_to_json(scene_from_dict(theirs)))
         except SceneError:
@@ -253,6 +319,7 @@ class Simulation:
         for d in (mine, theirs):
             for k in ("output", "machine", "checkpoint"):
                 d.pop(k, None)
+            d.get("time", {}).pop("duration", None)   # a longer duration extends the run
             # only the chosen solver's table matters (older files list every solver's)
             for name in available_solvers():
                 if name != d.get("solver"):
@@ -261,12 +328,12 @@ class Simulation:
             diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
             raise SceneError(f"--restart {str(path)!r}: the checkpoint is of a different scene "
                              f"(differs in: {', '.join(diff)})")
-        try:
-            self.model.load_state({"solver": ck["solver_state"], "X": ck["X"], "U": ck["U"],
-                                   "rng_state": ck["rng_state"]})
-        except ValueError as exc:
-            raise SceneError(f"--restart {str(path)!r}: {exc}") from None
-        return ck["frames"]
+        if ck["t"] > self.scene.time.duration * (1 + 1e-9):
+            raise SceneError(f"--restart {str(path)!r}: the checkpoint is at t = {ck['t']:.6g} s, "
+                             f"after the end of the run (time.duration = "
+                             f"{self.scene.time.duration:.6g} s); to extend it, give a longer "
+                             "duration: --set time.duration='...'")
+        return ck
 
     # -- the loop --------------------------------------------------------------------------
     def run(self, duration: "float | None" = None, until: "float | None" = None,
@@ -309,10 +376,16 @@ class Simulation:
             from .io import OutputWriter
             if restart is not None and h5_path.exists():
                 writer = OutputWriter.reopen(h5_path, frames0)
+                writer.set_attr("scene", scene_to_json(sc))      # its duration may have grown
             elif (self._output is not None and self._output[0] == h5_path
                   and h5_path.exists() and self.solver.step_count > 0):
                 writer = OutputWriter.reopen(h5_path, self._output[1])   # a run in slices
             else:
+                for old in self.previous_outputs(directory):   # no mismatched pair is left
+                    try:
+                        old.unlink()
+                    except OSError:
+                        pass
                 writer = OutputWriter(h5_path, scene_to_json(sc), self.solver.name,
                                       self.solver.report(), g.x, g.y[g.interior],
                                       fields=sc.output.fields, dt=dt)
@@ -330,8 +403,13 @@ class Simulation:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, lambda s, f: signals.append(s))
         own = self._run_callbacks(writer, directory, output, bar, start_step)
+        governor = None
+        if sc.machine.threads == 0 and self.solver.numba_threads is None:
+            from .threads import ThreadGovernor
+            governor = ThreadGovernor()
+            own.append(Callback(governor, WallTimeInterval(1.0), "threads"))
         user = list(self.callbacks.values())
-        t0 = _time.perf_counter()
+        t0 = self._leg_t0 = _time.perf_counter()
         for cb in own + user:
             cb._last_wall = t0
         self._stop_reason = None
@@ -362,12 +440,19 @@ class Simulation:
                 if self._stop_reason is not None and id(frames) not in fired:
                     frames.func(self)          # the last frame of a run a callback ended
                 if signals and done < n_steps:
+                    if not output:
+                        raise Interrupted(f"interrupted at step {self.solver.step_count}, "
+                                          f"t = {self.solver.t:.6g} s (nothing saved)")
                     self._guard()
                     p = self.checkpoint(directory, writer.n_frames if writer is not None else 0)
                     raise Interrupted(
                         f"interrupted at step {self.solver.step_count}, t = {self.solver.t:.6g} s; "
                         f"checkpoint written to {p}; resume with: ibframe run SCENE --restart {p}",
                         checkpoint=p)
+            if output and self._checkpointed_step != self.solver.step_count:
+                self._guard()     # the end state, so that --restart can extend a finished run
+                self.checkpoint(directory, writer.n_frames if writer is not None else 0)
+                self._checkpointed_step = self.solver.step_count
         finally:
             for sig, hd in handlers.items():
                 signal.signal(sig, hd)
@@ -375,13 +460,15 @@ class Simulation:
                 bar.update(self.solver.step_count - start_step - bar.n)
                 bar.close()
             wall = _time.perf_counter() - t0
+            self._leg_t0 = None
             struct_reports = self.structures.reports(self.solver.t) if len(self.structures) else {}
             if writer is not None:
-                writer.set_attr("wall_seconds", wall)
+                writer.set_attr("wall_seconds", self._wall_before + wall)   # all legs
                 writer.set_attr("structure_reports", json.dumps(struct_reports, default=float))
                 self._output = (h5_path, writer.n_frames)
                 writer.close()
         steps = self.solver.step_count - start
+        self._wall_before += wall
         self._profile_png = None
         for cb in own + user:                  # the run ended: the AtEnd callbacks, once
             if isinstance(cb.schedule, AtEnd):
@@ -392,7 +479,11 @@ class Simulation:
                          t=self.solver.t, wall_seconds=wall,
                          mlups=self.solver.node_count * steps / max(wall, 1e-12) / 1e6,
                          report=self.solver.report(), profile_error=err,
-                         structures=struct_reports, stopped=self._stop_reason)
+                         structures=struct_reports, stopped=self._stop_reason,
+                         wall_seconds_total=self._wall_before,
+                         threads=int(__import__("numba").get_num_threads()),
+                         thread_changes=tuple(governor.changes) if governor else (),
+                         checkpoint=self._last_checkpoint if output else None)
 
     def _checked_fields(self) -> dict:
         fld = self.solver.fields()
@@ -448,7 +539,10 @@ class Simulation:
                 s._profile_png = plot_profile(
                     y, ux, exact, s._output_paths(directory)[1],
                     title=f"{sc.name}: t = {s.solver.t:.4g} s ({s.solver.name})",
-                    error=s.profile_error())
+                    error=s.profile_error(),
+                    **({"reference_label": "cell-free analytic",
+                        "difference_label": "relative L2 difference from the cell-free "
+                                            "analytic profile"} if sc.cells else {}))
             cbs.append(Callback(profile, AtEnd(), "profile"))
         return cbs
 

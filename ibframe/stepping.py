@@ -48,6 +48,8 @@ class ExplicitScheme:
 
     Without structures it is just the fluid step.
     """
+    description = ("forward Euler IB step of Crowl & Fogelson 2010, section 2.3 (forces at X^n, "
+                   "spread, fluid step, interpolate, move)")
 
     #: optional callable(phase) called at the end of each phase ("stencil", "forces", "spread",
     #: "fluid", "interpolate", "advance"): ``ibframe bench coupled`` times the phases with it
@@ -92,6 +94,8 @@ class MidpointScheme:
     Costs one extra interpolation and stencil and, for the LBM, a moments pass per step (the
     velocity at the end of a step is the one the next step starts from: the LBM keeps it).
     """
+    description = ("second-order midpoint IB step (Peskin 2002, section 6): forces at the "
+                   "half-step position, midpoint velocity")
 
     def step(self, solver, coupling, structures) -> None:
         if structures is None or structures.n_markers == 0:

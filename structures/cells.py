@@ -29,7 +29,20 @@ def cell_params(scene, h: float) -> list[CellParams]:
             v = getattr(c, key)
             if v is not None:
                 d[key] = v
-        missing = TENSION_LAWS[d["tension_law"]].check(d)
+        law = TENSION_LAWS[d["tension_law"]]
+        for key in ("shear_modulus", "area_modulus", "stiffness"):
+            if getattr(c, key) is not None and key not in law.moduli:
+                raise CellError(f"{_label(i, c)}: cells[{i}].{key}: not used by the "
+                                f"{law.name} tension law (it takes: "
+                                f"{', '.join(m for m in law.moduli if m)}); remove it or set "
+                                f"cells[{i}].tension_law")
+        if c.axes is not None and c.kind != "ellipse":
+            raise CellError(f"{_label(i, c)}: cells[{i}].axes: used only with kind = 'ellipse' "
+                            f"(a {c.kind} takes cells[{i}].diameter)")
+        if c.diameter is not None and c.kind == "ellipse":
+            raise CellError(f"{_label(i, c)}: cells[{i}].diameter: not used by an ellipse "
+                            f"(it takes cells[{i}].axes)")
+        missing = law.check(d)
         if missing:
             raise CellError(f"{_label(i, c)}: cells[{i}].{missing}")
         if c.kind == "ellipse" and c.axes is None:
@@ -62,6 +75,42 @@ def initial_outline(c, p) -> "tuple[np.ndarray, np.ndarray, bool]":
     return R, place(R, p.center, p.angle), False
 
 
+def _thickness(R) -> float:
+    """The smallest width of a closed outline R (N, 2) over its edge directions (its minimum
+    caliper width, from the convex hull's edges) [m]."""
+    from scipy.spatial import ConvexHull
+    H = R[ConvexHull(R).vertices]
+    best = math.inf
+    for a, b in zip(H, np.roll(H, -1, axis=0)):
+        e = b - a
+        n = np.array([-e[1], e[0]]) / max(np.hypot(*e), 1e-300)
+        w = (H - a) @ n
+        best = min(best, w.max() - w.min())
+    return best
+
+
+def _unresolved(scene, params, h: float) -> list:
+    """One warning naming the cells thinner than the delta kernel's support: the regularised
+    force and velocity cannot resolve their shape (they act as blobs of the kernel's width)."""
+    from ibframe.delta import get_delta
+    support = get_delta(scene.ib.delta).support
+    thin, widths = [], {}
+    for i, p in enumerate(params):
+        key = (p.kind, p.spacing, p.diameter, p.axes)
+        if key not in widths:
+            widths[key] = _thickness(p.rest_polygon())
+        if widths[key] < 0.95 * support * h:   # 5 %: a polygon is a little inside its curve
+            thin.append(i)
+    if not thin:
+        return []
+    w = min(widths[(params[i].kind, params[i].spacing, params[i].diameter, params[i].axes)]
+            for i in thin)
+    shown = thin if len(thin) <= 6 else thin[:6] + ["..."]
+    return [f"cells{shown}: thinner than the delta kernel's support ({w * 1e6:.3g} um < "
+            f"{support} h = {support * h * 1e6:.3g} um for ib.delta = '{scene.ib.delta}'): the "
+            f"grid cannot resolve their shape; use domain.h <= {w / support * 1e6:.3g} um"]
+
+
 def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> MembraneSet:
     """A MembraneSet for ``scene.cells``; raises CellError naming the cell for an impossible
     set-up (self-intersecting rest shape, outside the domain, through a wall, overlapping)."""
@@ -78,6 +127,16 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
             raise CellError(f"{_label(i, c)}: the rest shape intersects itself")
         initial.append(Xi if moved else None)
         ys = Xi[:, 1]
+        span_x = Xi[:, 0].max() - Xi[:, 0].min()
+        if span_x >= Lx:
+            raise CellError(f"{_label(i, c)}: the cell is {span_x * 1e6:.4g} um long in x, not "
+                            f"shorter than the periodic domain.length = {Lx * 1e6:.4g} um (it "
+                            f"would overlap its own periodic image; cells[{i}].angle_deg, "
+                            "domain.length)")
+        if not walls and ys.max() - ys.min() >= width:
+            raise CellError(f"{_label(i, c)}: the cell is {(ys.max() - ys.min()) * 1e6:.4g} um "
+                            f"across in y, not shorter than the periodic domain.width = "
+                            f"{width * 1e6:.4g} um (it would overlap its own periodic image)")
         if walls and ys.max() - ys.min() > width:
             raise CellError(f"{_label(i, c)}: the cell is {(ys.max() - ys.min()) * 1e6:.4g} um "
                             f"across in y but the channel is only {width * 1e6:.4g} um wide "
@@ -110,5 +169,6 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
     coarse = [i for i, c in enumerate(scene.cells) if c.marker_spacing > 0.5]
     warn = ([f"cells{coarse}: marker_spacing above h/2: cells may leak or interpenetrate "
              "(Crowl & Fogelson 2010, section 2.2)"] if coarse else [])
+    warn += _unresolved(scene, params, h)
     return MembraneSet(params, Lx, initial=initial, max_stretch=scene.ib.max_stretch,
                        max_area_change=scene.ib.max_area_change, warnings=warn)

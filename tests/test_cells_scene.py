@@ -129,9 +129,9 @@ def test_plot_command_draws_snapshots_and_gif(tmp_path):
     r = subprocess.run([sys.executable, "-m", "ibframe.cli", "plot", str(tmp_path / "cells.h5"),
                         "--gif"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    pngs = sorted(tmp_path.glob("cells_frame*.png"))
+    pngs = sorted(tmp_path.glob("cells_speed_t*.png"))   # named by time: first, middle, last
     assert len(pngs) == 3 and all(p.stat().st_size > 10_000 for p in pngs)
-    gif = Image.open(tmp_path / "cells.gif")
+    gif = Image.open(tmp_path / "cells_speed.gif")
     assert gif.n_frames == 5   # frames at t = 0, 50, 100, 150, 200 ns
 
 

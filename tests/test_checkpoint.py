@@ -52,8 +52,10 @@ def test_restart_equals_uninterrupted_run_bit_for_bit(solver, tmp_path):
     # an "interrupted" run: stops at 1.7 us (after the checkpoint at 1 us), then restarts
     ibframe.build(scene(solver)).run(duration=1.7e-6, progress=False, directory=b)
     cks = sorted(b.glob("ck_step*.ckpt.h5"))
-    assert [p.name for p in cks] == ["ck_step0000000050.ckpt.h5"]
-    ibframe.build(scene(solver)).run(progress=False, directory=b, restart=cks[-1])
+    # the scheduled checkpoint, and the one every run leaves at its end
+    assert [p.name for p in cks] == ["ck_step0000000050.ckpt.h5", "ck_step0000000085.ckpt.h5"]
+    # from the scheduled one: the frames at 1.2 and 1.6 us written after it are dropped
+    ibframe.build(scene(solver)).run(progress=False, directory=b, restart=cks[0])
     fa, fb = frames(a / "ck.h5"), frames(b / "ck.h5")
     assert set(fa) == set(fb)
     for k in fa:
@@ -66,7 +68,8 @@ def test_checkpoints_are_kept_and_pruned(tmp_path):
     sim = ibframe.build(scene("lbm", cells=False, checkpoint={"interval": "4e-7 s", "keep": 2}))
     sim.run(progress=False, directory=tmp_path)
     names = sorted(p.name for p in tmp_path.glob("*.ckpt.h5"))
-    assert names == ["ck_step0000000120.ckpt.h5", "ck_step0000000140.ckpt.h5"]
+    # every 20 steps, and the end of the run (step 150); the newest two kept
+    assert names == ["ck_step0000000140.ckpt.h5", "ck_step0000000150.ckpt.h5"]
     assert not list(tmp_path.glob("*.tmp"))
 
 
@@ -107,14 +110,22 @@ def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path):
     time.sleep(0.3)
     p.send_signal(signal.SIGKILL)
     p.wait(timeout=30)
-    with h5py.File(out / "ck.h5", "r") as f:
+    # the writer was killed in SWMR mode: a SWMR reader reads every frame flushed so far
+    with h5py.File(out / "ck.h5", "r", swmr=True) as f:
         n = f["frames/time"].shape[0]
         assert n >= 2 and np.all(np.isfinite(f["frames/velocity"][: n - 1]))
     ck = sorted(out.glob("*.ckpt.h5"))[-1]
-    sim = ibframe.build(scene("lbm", time={"duration": "2e-3 s"}, checkpoint={"interval": "2e-6 s"},
-                              output={"interval": "1e-6 s"}))
+    sc = scene("lbm", time={"duration": "2e-3 s"}, checkpoint={"interval": "2e-6 s"},
+               output={"interval": "1e-6 s"})
+    sim = ibframe.build(sc)
     frames_ck = sim.restore(ck)
     assert sim.solver.step_count > 0 and frames_ck >= 1
+    # the restart clears the killed writer's mark and appends: 2 more frames, 1 us apart
+    t_ck = sim.solver.t
+    ibframe.build(sc).run(until=t_ck + 2e-6, restart=ck, directory=out, progress=False)
+    with h5py.File(out / "ck.h5", "r") as f:           # a plain reader, once it is closed
+        t = f["frames/time"][...]
+    assert len(t) == frames_ck + 2 and t[-1] == pytest.approx(t_ck + 2e-6, rel=1e-9)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -2,7 +2,7 @@
 ``FFTNSSolver.options`` and ``FFTNSSolver.machine_options``)."""
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import ClassVar, Literal, Optional
 
 from ibframe.scene import Number, Quantity, scene_dataclass
 
@@ -10,6 +10,10 @@ from ibframe.scene import Number, Quantity, scene_dataclass
 @scene_dataclass
 class FFTNSOptions:
     """FFT Navier-Stokes solver options (the ``[fftns]`` table; used when solver = 'fftns')."""
+
+    #: keys that only mean something with another setting (giving them otherwise is an error)
+    USED_ONLY_WITH: ClassVar[dict] = {k: ("domain.y_boundary", "walls")
+                                      for k in ("tether_stiffness", "wall_gap", "marker_spacing")}
 
     advection: bool = True
     """Keep the advection term (Navier-Stokes); false drops it (Stokes flow, for Re << 1)."""

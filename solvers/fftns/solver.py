@@ -87,6 +87,8 @@ class FFTNSSolver(FluidSolver):
     """
 
     name = "fftns"
+    description = ("classical FFT/projection Navier-Stokes on a periodic box, walls of tethered "
+                   "IB points (Peskin 2002)")
     options = FFTNSOptions
     machine_options = FFTNSMachine
     option_noun = "an FFT-solver option"
@@ -186,7 +188,8 @@ class FFTNSSolver(FluidSolver):
         # real fields (u, advection, force buffers, FFT buffers: ~8 x 2 components) and complex
         # spectra (~6 x 2 components of half size) per node
         check_memory(nx * (ny + 2 * gap_rows) * (16 * 8 + 12 * 8), f"a {nx} x {ny + 2 * gap_rows} grid")
-        threads = scene.machine.threads or numba.config.NUMBA_NUM_THREADS
+        from ibframe.threads import auto_threads
+        threads = auto_threads(scene.machine.threads)   # 0: the cores other processes leave free
         if nx * (ny + 2 * gap_rows) < 128 * 128:
             threads = 1  # threaded FFTW only pays off on larger grids (thread start-up per call)
         cfg = FFTNSConfig(nx=nx, ny=ny, gap_rows=gap_rows, h=h, dt=scene.time.dt,

@@ -1,7 +1,7 @@
 """The LBM's scene options: the ``[lbm]`` table (registered as ``LBMSolver.options``)."""
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 from ibframe.scene import Number, scene_dataclass
 
@@ -9,6 +9,15 @@ from ibframe.scene import Number, scene_dataclass
 @scene_dataclass
 class LBMOptions:
     """Lattice Boltzmann solver options (the ``[lbm]`` table; used when solver = 'lbm')."""
+
+    #: keys that only mean something with another setting (giving them otherwise is an error)
+    USED_ONLY_WITH: ClassVar[dict] = {"trt_magic": ("collision", "trt")}
+    #: one line per value of the choice fields, for ``ibframe list``
+    CHOICES: ClassVar[dict] = {"collision": {
+        "bgk": "single relaxation time (Crowl & Fogelson 2010, eq. 1); its halfway bounce-back "
+               "wall sits at a tau-dependent distance",
+        "trt": "two relaxation times (Ginzburg); with trt_magic = 3/16 halfway bounce-back is "
+               "exact for Poiseuille flow at any tau"}}
 
     collision: Literal["bgk", "trt"] = "bgk"
     """'bgk' (Crowl & Fogelson 2010, eq. 1) or 'trt' (two relaxation times)."""

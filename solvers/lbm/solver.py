@@ -134,6 +134,8 @@ class LBMSolver(FluidSolver):
     """
 
     name = "lbm"
+    description = ("lattice Boltzmann, D2Q9 BGK/TRT with Guo forcing and halfway bounce-back "
+                   "walls with ghost rows (Crowl & Fogelson 2010, section 2.1)")
     options = LBMOptions
     option_noun = "an LBM option"
 
