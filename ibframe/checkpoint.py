@@ -65,8 +65,15 @@ def load_checkpoint(path) -> dict:
     'wall_seconds', 'solver_state', 'X', 'U', 'rng_state'} (the last four: what :meth:`Model.load_state` takes,
     with 'solver_state' as its 'solver')."""
     path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"--restart {str(path)!r}: "
+                         + ("is a folder" if path.is_dir() else "no such file")
+                         + " (a checkpoint is a file <name>_step<N>.ckpt.h5 beside the output)")
     try:
-        with h5py.File(path, "r") as f:
+        with h5py.File(path, "r", swmr=True) as f:
+            if "frames" in f and "solver" not in f:
+                raise SceneError(f"--restart {str(path)!r}: is a run's output file, not a "
+                                 "checkpoint (checkpoints are <name>_step<N>.ckpt.h5 beside it)")
             st = {k: f["solver"][k][...] for k in f["solver"]}
             st.update({k: v.item() if hasattr(v, "item") else v
                        for k, v in f["solver"].attrs.items()})

@@ -506,6 +506,10 @@ def read_scene_dict(path: "str | Path") -> dict:
         data = p.read_bytes()
     except OSError as exc:
         raise SceneError(f"scene file {str(p)!r}: cannot be read ({exc.strerror})") from None
+    if data[:8] == b"\x89HDF\r\n\x1a\n":
+        raise SceneError(f"scene file {str(p)!r}: is an HDF5 file (a run's output or a "
+                         "checkpoint), not a TOML scene; continue a run with --restart, draw it "
+                         "with ibframe plot")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
