@@ -262,6 +262,11 @@ def _app_and_options(group: str, args, name, command: str, what: str, usage: str
     return app, _app_options(app, values, where), paths
 
 
+def _rerun_validate(args) -> str:
+    """The command line that reruns this validation."""
+    return " ".join(["ibframe", "validate", args.case] + [shlex.quote(o) for o in args.options])
+
+
 def _cmd_validate(args) -> int:
     """Run a registered validation case: its options from the remaining ``--name value``
     arguments, its summary printed, its JSON and figures written."""
@@ -277,12 +282,10 @@ def _cmd_validate(args) -> int:
         _check_writable(json_path, "--json")
     if png_arg:
         _check_writable(Path(png_arg), "--png")
-    rerun = " ".join(["ibframe", "validate", args.case] + [shlex.quote(o) for o in args.options])
+    rerun = _rerun_validate(args)
     from .simulation import Interrupted
     try:
-        execute = getattr(case, "execute", None)
-        res = (execute(opts, progress=not args.no_progress) if execute is not None
-               else case.run(opts))
+        res = case.execute(opts, progress=not args.no_progress)
     except (KeyboardInterrupt, Interrupted):
         print(f"error: validate {args.case}: interrupted (a validation keeps no partial "
               f"results or checkpoints); rerun it with: {rerun}", file=sys.stderr)
@@ -494,7 +497,12 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
+        if args.command == "validate" and args.case:
+            print(f"error: validate {args.case}: interrupted (a validation keeps no partial "
+                  f"results or checkpoints); rerun it with: {_rerun_validate(args)}",
+                  file=sys.stderr)
+        else:
+            print("error: interrupted", file=sys.stderr)
         return 130
     finally:
         try:

@@ -485,3 +485,23 @@ def test_a_scene_file_that_is_an_hdf5_file_says_so(finished_run):
     _, out, _ = finished_run
     rc, _, err = cli(["run", str(out / "c.h5")])
     assert rc == 2 and "is an HDF5 file (a run's output or a checkpoint), not a TOML scene" in err
+
+
+def test_an_interrupted_validation_says_how_to_rerun_it_and_leaves_nothing(tmp_path):
+    import signal
+    p = subprocess.Popen([sys.executable, "-m", "ibframe.cli", "validate", "poiseuille",
+                          "--resolutions", "32,64,128", "--no-progress", "--json",
+                          str(tmp_path / "p.json")], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    time.sleep(6.0)
+    assert p.poll() is None
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1] == (
+        "error: validate poiseuille: interrupted (a validation keeps no partial results or "
+        "checkpoints); rerun it with: ibframe validate poiseuille --resolutions 32,64,128 "
+        f"--no-progress --json {tmp_path / 'p.json'}")
+    assert "Traceback" not in err
+    assert not list(tmp_path.rglob("*.ckpt.h5")) and not (tmp_path / "p.json").exists()

@@ -5,25 +5,43 @@ A case module (``validation/cases/<name>.py``) defines
 * ``Options``: a frozen dataclass made with :func:`options`, one field per command-line flag
   (field ``t_end`` is the flag ``--t-end``), a docstring under each field giving its unit and
   default;
-* ``run(options) -> dict``: the JSON-ready result;
+* ``run(options) -> dict``: the JSON-ready result; it runs each simulation with
+  :func:`run_sim` (and may announce its total work with :func:`plan_steps`), so that
+  :meth:`Case.execute` can show one progress bar over the whole case, while ``run`` called from
+  Python stays silent;
 * ``summary(result) -> list[str]``: the lines ``ibframe validate`` prints;
 * ``figure(result, path) -> list[Path]``: the PNGs it writes (``path``: the main one);
-* ``CASE = Case(name, description, Options, run, summary, figure)``: what its entry point in the
-  ``ibframe.validation`` group names.
+* optionally ``check(options)``: raises :class:`OptionError` for values that pass the field
+  types but that the case cannot run (a grid the solver refuses, a tau whose Mach number is
+  too high on the coarsest grid, ...), before any work;
+* ``CASE = Case(name, description, Options, run, summary, figure[, check])``: what its entry
+  point in the ``ibframe.validation`` group names.
 
 A benchmark module (``validation/bench/<name>.py``) defines ``Options``, ``run(options) -> dict``
-and ``BENCHMARK = Benchmark(name, description, Options, run)`` (group ``ibframe.benchmarks``).
+and ``BENCHMARK = Benchmark(name, description, Options, run[, check])`` (group
+``ibframe.benchmarks``); its result carries the other processes' load around its timed part
+(:class:`LoadRecord`: ``load``, ``trusted``, ``warning``).
 
 The field types below take a value as the command line gives it (a string: ``"16,32,64"``,
 ``"3 ms"``, ``"true"``) or as Python code does (``(16, 32, 64)``, ``3e-3``, ``True``); a time
-written without a unit is in seconds. :meth:`Case.parse` turns a bad value or an unknown flag
-into one :class:`OptionError` line that names the flag and what is allowed.
+written without a unit is in seconds. :meth:`Case.parse` turns a bad value, an unknown flag or
+a refusal of ``check`` into one :class:`OptionError` line that names the flag and what is
+allowed.
+
+What the command line calls: ``opts = case.parse(values)`` (OptionError -> ``error: validate
+CASE: <message>``, exit 2), then ``result = case.execute(opts, progress=not no_progress)``; for
+a benchmark ``bench.parse(values)`` and ``bench.run(opts)`` (or ``bench.execute(opts)``, the
+same: a benchmark shows no bar).
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
 import numbers
+import sys
+import time
 from typing import Annotated, Any, Callable, ClassVar, Mapping, Optional
 
 from pydantic import BeforeValidator, ConfigDict, ValidationError
@@ -125,9 +143,11 @@ def Integer(*, gt=None, ge=None, lt=None, le=None, none: bool = False):
     return Annotated[Optional[int] if none else int, BeforeValidator(_v)]
 
 
-def Real(*, gt=None, ge=None, lt=None, le=None):
-    """A finite dimensionless number with bounds."""
-    what = "a number" + (f" {_bounds(gt, ge, lt, le)}" if _bounds(gt, ge, lt, le) else "")
+def Real(*, gt=None, ge=None, lt=None, le=None, what: "str | None" = None):
+    """A finite dimensionless number with bounds; ``what``: the allowed values in words (default
+    'a number > ...')."""
+    what = what or ("a number" + (f" {_bounds(gt, ge, lt, le)}" if _bounds(gt, ge, lt, le)
+                                  else ""))
 
     def _v(v):
         x = _to_float(v)
@@ -138,29 +158,65 @@ def Real(*, gt=None, ge=None, lt=None, le=None):
     return Annotated[float, BeforeValidator(_v)]
 
 
-def _number_list(convert, kind: str, what: str, gt, ge):
-    """A non-empty tuple of ``convert``-ed items within the bounds, or 'must be <what>'."""
+_COUNT_WORDS = {2: "two", 3: "three", 4: "four"}
+
+
+def _number_list(convert, kind: str, what: str, example: str, gt, ge, at_least: int = 1,
+                 purpose: str = "", distinct: bool = True):
+    """A tuple of ``convert``-ed items within the bounds, each once (unless not ``distinct``),
+    at least ``at_least`` of them (``purpose``: what they are for, named in the error), or
+    'must be <what>, e.g. <example>'."""
 
     def _v(v):
         items = _items(v)
         xs = [convert(i) for i in items] if items else None
         if not xs or any(x is None or not _inside(x, gt, ge, None, None) for x in xs):
-            _fail(what)
+            _fail(f"{what}, e.g. {example}")
+        if distinct:
+            dup = next((x for i, x in enumerate(xs) if x in xs[:i]), None)
+            if dup is not None:
+                _fail(f"{what}, each once ({dup:g} is repeated), e.g. {example}")
+        if len(xs) < at_least:
+            _fail(f"at least {_COUNT_WORDS.get(at_least, at_least)} {purpose} ({what}, e.g. "
+                  f"{example})")
         return tuple(xs)
 
     return Annotated[tuple[kind, ...], BeforeValidator(_v)]
 
 
-def Integers(*, gt=None, ge=None, example: str = "16,32,64"):
-    """A non-empty tuple of whole numbers, written ``16,32,64`` on the command line."""
+def Integers(*, gt=None, ge=None, example: str = "16,32,64", at_least: int = 1,
+             purpose: str = "values", distinct: bool = True):
+    """A tuple of whole numbers, written ``16,32,64`` on the command line, each once (unless
+    not ``distinct``), at least ``at_least`` of them (e.g. 2 for an observed order, ``purpose``
+    = 'resolutions for an observed order': the words of the error)."""
     return _number_list(_to_int, int, f"comma-separated whole numbers "
-                        f"{_bounds(gt, ge, None, None)}, e.g. {example}", gt, ge)
+                        f"{_bounds(gt, ge, None, None)}", example, gt, ge, at_least, purpose,
+                        distinct)
 
 
-def Reals(*, gt=None, ge=None, unit: str = "", example: str = "1,2"):
-    """A non-empty tuple of finite numbers (in ``unit``, written without it)."""
+def Reals(*, gt=None, ge=None, unit: str = "", example: str = "1,2", at_least: int = 1,
+          purpose: str = "values", distinct: bool = True):
+    """A tuple of finite numbers (in ``unit``, written without it), each once (unless not
+    ``distinct``), at least ``at_least`` of them."""
     return _number_list(_to_float, float, f"comma-separated numbers "
-                        f"{_bounds(gt, ge, None, None, unit)}, e.g. {example}", gt, ge)
+                        f"{_bounds(gt, ge, None, None, unit)}", example, gt, ge, at_least,
+                        purpose, distinct)
+
+
+def Threads():
+    """A thread count: 0 (automatic: the cores other processes leave free now,
+    :func:`ibframe.threads.auto_threads`) or 1 to this machine's cores
+    (:func:`ibframe.threads.cores`)."""
+
+    def _v(v):
+        from ibframe.threads import cores
+        n = cores()
+        x = _to_int(v)
+        if x is None or not 0 <= x <= n:
+            _fail(f"a whole number from 0 (automatic) to {n} (this machine's cores)")
+        return x
+
+    return Annotated[int, BeforeValidator(_v)]
 
 
 def Time(*, gt=None, ge=None, lt=None, le=None):
@@ -314,14 +370,29 @@ class Case:
     run: Callable[[Any], dict]
     summary: Callable[[dict], list]
     figure: Callable[[dict, Any], list]
+    check: Optional[Callable[[Any], None]] = None
+    """``check(options)``: raises OptionError for a combination of values the case cannot run
+    (e.g. a grid the solver refuses), before any work; None: the field types say it all."""
     kind: ClassVar[str] = "case"
 
     def parse(self, values: Mapping[str, Any]):
-        """Options from flag values (field name -> string or value); raises OptionError."""
-        return parse_options(self.options, values, self.kind)
+        """Options from flag values (field name -> string or value), checked by the field types
+        and by :attr:`check`; raises OptionError (one line naming the flag)."""
+        opts = parse_options(self.options, values, self.kind)
+        if self.check is not None:
+            self.check(opts)
+        return opts
 
     def usage(self) -> list[str]:
         return option_usage(self.options)
+
+    def execute(self, options, progress: bool = True) -> dict:
+        """``run(options)`` with one progress bar (tqdm, on stderr) over the whole case when
+        ``progress``: what ``ibframe validate`` calls. ``run`` called directly is silent."""
+        if not progress:
+            return self.run(options)
+        with case_progress(self.name):
+            return self.run(options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -332,10 +403,205 @@ class Benchmark:
     description: str
     options: type
     run: Callable[[Any], dict]
+    check: Optional[Callable[[Any], None]] = None
+    """As :attr:`Case.check`."""
     kind: ClassVar[str] = "benchmark"
 
     def parse(self, values: Mapping[str, Any]):
-        return parse_options(self.options, values, self.kind)
+        opts = parse_options(self.options, values, self.kind)
+        if self.check is not None:
+            self.check(opts)
+        return opts
 
     def usage(self) -> list[str]:
         return option_usage(self.options)
+
+    def execute(self, options, progress: bool = False) -> dict:
+        """``run(options)``. A benchmark shows no progress bar whatever ``progress`` says (the
+        bar's own work would be timed); the argument is there so the CLI treats both alike."""
+        return self.run(options)
+
+
+# ---------------------------------------------------------------------------------------------
+# Progress of a case: one bar over all its runs
+# ---------------------------------------------------------------------------------------------
+
+class Progress:
+    """One tqdm bar (on stderr) over a case's work, counted in time steps.
+
+    A case says what it will do with :func:`plan_steps` (its total, where it is known before;
+    a run that was not planned grows the total when it starts), and runs each simulation with
+    :func:`run_sim`, which moves the bar while it runs (every 0.2 s of wall time) and names the
+    run in the bar's description (``"poiseuille lbm n=32"``). A run that ends early (a
+    stability trial found unstable) counts as all its planned steps, so the bar ends at its
+    total.
+    """
+
+    def __init__(self, name: str, file=None):
+        from tqdm import tqdm
+        self.name = name
+        self.bar = tqdm(total=0, unit="step", desc=name, file=file if file is not None
+                        else sys.stderr, dynamic_ncols=True, mininterval=0.2, leave=True)
+
+    def plan(self, steps: int) -> None:
+        """Add ``steps`` (may be negative: planned work the case will not do) to the total."""
+        self.bar.total = max(self.bar.n, self.bar.total + int(steps))
+        self.bar.refresh()
+
+    def to(self, count: int) -> None:
+        """Move the bar to ``count`` steps done (never backwards)."""
+        if count > self.bar.n:
+            self.bar.update(count - self.bar.n)
+
+    def begin(self, label: str, steps: int) -> int:
+        """A run of ``steps`` starts: name it, grow the total if the plan did not cover it;
+        returns the count the run starts from."""
+        start = self.bar.n
+        if start + steps > self.bar.total:
+            self.bar.total = start + steps
+        self.bar.set_description(f"{self.name} {label}", refresh=True)
+        return start
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+_PROGRESS: contextvars.ContextVar = contextvars.ContextVar("ibframe_validation_progress",
+                                                           default=None)
+
+
+@contextlib.contextmanager
+def case_progress(name: str, file=None):
+    """Within this block, :func:`run_sim` and :func:`plan_steps` drive one :class:`Progress`
+    bar named ``name`` (yielded); outside any such block they show nothing."""
+    p = Progress(name, file)
+    token = _PROGRESS.set(p)
+    try:
+        yield p
+    finally:
+        _PROGRESS.reset(token)
+        p.close()
+
+
+def plan_steps(steps: int) -> None:
+    """Tell the progress bar (if one is shown) that the case will take ``steps`` more steps."""
+    p = _PROGRESS.get()
+    if p is not None:
+        p.plan(steps)
+
+
+def sim_steps(sim, duration: "float | None" = None, until: "float | None" = None) -> int:
+    """The steps ``sim.run(duration=..., until=...)`` will take: the rule of
+    :meth:`ibframe.simulation.Simulation.run` (rounded up to whole steps, at least one)."""
+    dt = sim.solver.dt
+    if duration is not None:
+        return max(1, int(math.ceil(duration / dt - 1e-9)))
+    end = sim.scene.time.duration if until is None else until
+    return max(0, max(1, int(math.ceil(end / dt - 1e-9))) - sim.solver.step_count)
+
+
+def scene_steps(scene) -> int:
+    """Steps of a whole run of ``scene`` (time.duration / time.dt, rounded up, at least one)."""
+    return max(1, int(math.ceil(scene.time.duration / scene.time.dt - 1e-9)))
+
+
+def run_sim(sim, label: "str | None" = None, **run_kwargs):
+    """``sim.run(progress=False, output=False, **run_kwargs)`` (run_kwargs: duration / until),
+    moving the case's progress bar when one is shown (:func:`case_progress`); ``label`` names
+    the run in the bar (default: the scene's name)."""
+    p = _PROGRESS.get()
+    if p is None:
+        return sim.run(progress=False, output=False, **run_kwargs)
+    from ibframe.errors import SimulationError
+    from ibframe.simulation import Interrupted, WallTimeInterval
+    n = sim_steps(sim, run_kwargs.get("duration"), run_kwargs.get("until"))
+    base = p.begin(label or sim.scene.name, n)
+    first = sim.solver.step_count
+    name = sim.add_callback(lambda s: p.to(base + s.solver.step_count - first),
+                            WallTimeInterval(0.2), "validation_progress")
+    try:
+        res = sim.run(progress=False, output=False, **run_kwargs)
+    except Interrupted:
+        raise                  # Ctrl-C / SIGTERM: the bar stays where the work stopped
+    except SimulationError:
+        p.to(base + n)         # a blow-up (a stability trial's result): the run is over
+        raise
+    finally:
+        sim.remove_callback(name)
+    p.to(base + n)
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# Benchmarks: the machine's load beside a timing
+# ---------------------------------------------------------------------------------------------
+
+#: other processes may keep at most this many cores busy (before or during the timed part) for
+#: a benchmark's figure to be trusted
+TRUSTED_OTHER_CORES = 0.25
+
+
+class LoadRecord:
+    """The load of other processes around a benchmark's timed part.
+
+    Create it just before the timed part (it measures the other processes' load over 0.2 s,
+    this process idle: :func:`ibframe.threads.busy_elsewhere`), call :meth:`start` where the
+    timed part starts and :meth:`stop` where it ends (a :class:`ibframe.threads.LoadMeter`
+    between the two: cores kept busy by other processes, averaged over the timed part), then
+    ``result.update(record.fields())``.
+    """
+
+    #: the shortest reading [s] of the load during the timed part: the kernel counts CPU time
+    #: in ticks of 10 ms per core, so a shorter window reads noise (measured: 9.4 "other
+    #: cores" on 2 over a 1 ms timed part); a shorter timed part is read over this window,
+    #: the rest of it idle (this process's own CPU time is not counted either way)
+    MIN_WINDOW_S = 0.2
+
+    def __init__(self, sample_s: float = 0.2):
+        from ibframe.threads import busy_elsewhere, cores
+        self.cores = int(cores())
+        self.before = min(float(self.cores), float(busy_elsewhere(sample_s, fresh=True)))
+        self.during = None
+        self.window = None
+        self._meter = None
+        self._t0 = None
+
+    def start(self) -> None:
+        from ibframe.threads import LoadMeter
+        self._meter = LoadMeter()
+        self._t0 = time.perf_counter()
+
+    def stop(self) -> None:
+        elapsed = time.perf_counter() - self._t0
+        if elapsed < self.MIN_WINDOW_S:
+            time.sleep(self.MIN_WINDOW_S - elapsed)
+        self.window = max(elapsed, self.MIN_WINDOW_S)
+        self.during = min(float(self.cores), float(self._meter.other_cores()))
+
+    def fields(self) -> dict:
+        """``load`` (cores, other_cores_before, other_cores_during, loadavg_1min,
+        during_window_s), ``trusted`` and, when not trusted, ``warning``: see
+        :func:`load_fields`."""
+        out = load_fields(self.cores, self.before, self.during)
+        out["load"]["during_window_s"] = self.window
+        return out
+
+
+def load_fields(cores: int, before: float, during: "float | None") -> dict:
+    """The load fields of a benchmark's result: ``trusted`` is false when other processes kept
+    more than :data:`TRUSTED_OTHER_CORES` cores busy just before or during the timed part, and
+    then ``warning`` says so in one sentence."""
+    import os
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    during_v = float("nan") if during is None else float(during)
+    trusted = bool(before <= TRUSTED_OTHER_CORES and during is not None
+                   and during <= TRUSTED_OTHER_CORES)
+    out = {"load": {"cores": int(cores), "other_cores_before": float(before),
+                    "other_cores_during": during_v, "loadavg_1min": float(load)},
+           "trusted": trusted}
+    if not trusted:
+        out["warning"] = (f"measured beside other work: other processes kept {before:.2f} of "
+                          f"{cores} cores busy just before the timed part and {during_v:.2f} "
+                          f"during it (more than {TRUSTED_OTHER_CORES:g}), so this figure is "
+                          f"slower than the machine can do and is not to be trusted")
+    return out

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ibframe.plots import pyplot
 from ibframe.scene import IBOptions
-from validation._script import parse
+from validation._script import options_of, parse
 from validation.cases import ellipse_relaxation
 
 #: the scene's default IB time scheme (the explicit step of Crowl & Fogelson 2010, section 2.3)
@@ -26,14 +26,17 @@ RUNS = [(s, m) for s in ("lbm", "fftns") for m in (0.5, 1.0)]
 def main():
     a, out, _ = parse(None, lambda ap: ap.add_argument(
         "--from", dest="src", help="folder with the JSONs of an earlier run"))
+    # every run's options, checked before any work
+    opts = {(solver, spacing): options_of(ellipse_relaxation, solver=solver, schemes=(SCHEME,),
+                                          marker_spacing=spacing) for solver, spacing in RUNS}
+    out.mkdir(parents=True, exist_ok=True)
     data = {}
     for solver, spacing in RUNS:
         name = f"ellipse_{solver}_{spacing}.json"
         if a.src:
             r = json.loads((Path(a.src) / name).read_text())
         else:
-            r = ellipse_relaxation.run(ellipse_relaxation.Options(
-                solver=solver, schemes=(SCHEME,), marker_spacing=spacing))
+            r = ellipse_relaxation.run(opts[solver, spacing])
             (out / name).write_text(json.dumps(r, indent=1, default=float))
         data[(solver, spacing)] = r
         s = next(iter(r["schemes"].values()))   # the one scheme of the run

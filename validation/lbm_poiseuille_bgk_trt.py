@@ -10,7 +10,7 @@ measures all four combinations at three resolutions and writes one JSON and one 
 import json
 import math
 
-from validation._script import parse
+from validation._script import options_of, parse
 from validation.cases import poiseuille
 from validation.plots import plot_convergence
 
@@ -21,11 +21,14 @@ MAGIC_TAU = 0.5 + math.sqrt(3.0 / 16.0)
 
 def main():
     _, out, res = parse()
+    # every run's options, checked before any work
+    opts = {(c, tau): options_of(poiseuille, resolutions=res, tau=tau, collision=c)
+            for c in ("bgk", "trt") for tau in (CF2010_TAU, MAGIC_TAU)}
+    out.mkdir(parents=True, exist_ok=True)
     runs = {}
     for collision in ("bgk", "trt"):
         for tau in (CF2010_TAU, MAGIC_TAU):
-            r = poiseuille.measure(poiseuille.Options(resolutions=res, tau=tau,
-                                                      collision=collision))
+            r = poiseuille.measure(opts[collision, tau])
             key = f"{collision}_tau{tau:.3f}"
             runs[key] = r.to_dict()
             print(f"{key:16s} errors " + " ".join(f"{e:.3e}" for e in r.errors)

@@ -10,7 +10,7 @@ grid (diffusive scaling, dt = (tau - 1/2) h^2 / (3 nu) with tau = 1).
 import json
 
 from ibframe.plots import pyplot
-from validation._script import parse
+from validation._script import options_of, parse
 from validation.cases import couette, poiseuille, taylor_green
 
 CASES = {"poiseuille": poiseuille, "couette": couette}
@@ -20,20 +20,26 @@ RUNS = [("lbm", "bgk"), ("lbm", "trt"), ("fftns", "bgk")]
 
 def main():
     _, out, res = parse()
+    # every run's options, checked before any work (a grid a solver cannot plan is one line)
+    opts = {(case, solver, coll): options_of(CASES[case], solver=solver, resolutions=res,
+                                             tau=1.0, collision=coll)
+            for case in ("poiseuille", "couette") for solver, coll in RUNS}
+    tg = {solver: options_of(taylor_green, solver=solver, resolutions=res, tau=1.0,
+                             resolutions_only=True) for solver in ("lbm", "fftns")}
+    out.mkdir(parents=True, exist_ok=True)
     data = {}
     for solver, coll in RUNS:  # warm-up: load the compiled kernels before anything is timed
         couette.run(couette.Options(solver=solver, resolutions=(8, 16), tau=1.0, collision=coll))
     for case in ("poiseuille", "couette"):
         for solver, coll in RUNS:
             m = CASES[case]
-            r = m.run(m.Options(solver=solver, resolutions=res, tau=1.0, collision=coll))
+            r = m.run(opts[case, solver, coll])
             label = f"{solver}" + (f" {coll}" if solver == "lbm" else "")
             data[f"{case}|{label}"] = r
             print(f"{case:10s} {label:9s} errors " + " ".join(f"{e:.2e}" for e in r["errors"])
                   + f"  order {r['observed_order']:.2f}  wall " + " ".join(f"{w:.2f}s" for w in r["wall_seconds"]))
     for solver in ("lbm", "fftns"):
-        r = taylor_green.run(taylor_green.Options(solver=solver, resolutions=res, tau=1.0,
-                                                  resolutions_only=True))
+        r = taylor_green.run(tg[solver])
         data[f"taylor-green|{solver}"] = r
         print(f"{'taylor-green':10s} {solver:9s} errors " + " ".join(f"{e:.2e}" for e in r["errors"])
               + f"  order {r['observed_order']:.2f}  wall " + " ".join(f"{w:.2f}s" for w in r["wall_seconds"]))

@@ -25,7 +25,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from ..base import Benchmark, Integer, SolverName, options
+from ..base import Benchmark, Integer, LoadRecord, SolverName, Threads, options
 from ..cases._common import CF2010_H, CF2010_SHEAR_RATE, DENSITY, VISCOSITY
 
 PHASES = ("stencil", "forces", "spread", "fluid", "interpolate", "advance")
@@ -36,8 +36,9 @@ IB_PHASES = ("stencil", "forces", "spread", "interpolate", "advance")
 class Options:
     fluid: SolverName() = "lbm"
     """Fluid solver of the coupled step (a registered one: lbm, fftns). Default lbm."""
-    threads: Integer(ge=0) = 0
-    """Threads; 0 (the default): all cores."""
+    threads: Threads() = 0
+    """Threads, 0 to this machine's cores; 0 (the default): automatic, the cores other
+    processes leave free now."""
     steps: Integer(ge=1, none=True) = None
     """Steps per timed block. Default: about 0.5 s of work per block."""
     blocks: Integer(ge=1) = 5
@@ -88,7 +89,11 @@ class _PhaseClock:
 
 def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = None,
                   blocks: int = 5) -> dict:
-    """Time the coupled step (module docstring); ``steps`` per block (default: ~0.5 s each)."""
+    """Time the coupled step (module docstring); ``steps`` per block (default: ~0.5 s each).
+    threads: 0 = automatic (the cores other processes leave free now,
+    :func:`ibframe.threads.auto_threads`); the count used is in the result. The other
+    processes' load just before and during the timed part (the blocks, the isolated parts and
+    the floor) is in ``load``, ``trusted`` and (when not trusted) ``warning``."""
     import warnings
 
     import numba
@@ -96,12 +101,14 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     from ibframe.errors import IbframeWarning
     from ibframe.scene import load_scene
     from ibframe.simulation import build
+    from ibframe.threads import auto_threads
 
     from . import _kernels
 
+    used = auto_threads(int(threads))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)  # reported in the result instead
-        sim = build(load_scene(bench_scene(solver, threads)))
+        sim = build(load_scene(bench_scene(solver, used)))
     S, C, st, scheme = sim.solver, sim.coupling, sim.structures, sim.scheme
     X0 = st.X.copy()
     clock = _PhaseClock()
@@ -120,6 +127,8 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             step()
         if steps is None:
             steps = max(10, int(0.5 / max(_timeit(step, 3), 1e-6)))
+        record = LoadRecord()    # other processes' load just before the timed part ...
+        record.start()           # ... and during it
         per_block = []
         for _ in range(max(1, blocks)):
             clock.acc.clear()
@@ -160,10 +169,12 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     floor = {"spread_bare": _median_time(lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k),
              "interpolate_bare": _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k),
              "clear": _median_time(lambda: _kernels.probe_clear(buf), k)}
+    record.stop()
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "grid": [g.nx, g.interior.stop - g.interior.start],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
-            "threads": nthreads, "steps": steps, "blocks": len(per_block),
+            "threads": nthreads, "threads_requested": int(threads), "steps": steps,
+            "blocks": len(per_block),
             "seconds_per_step": total,
             "seconds_per_step_blocks": totals,
             "split_seconds": split,
@@ -174,7 +185,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             "isolated_ib_over_fluid_step": sum(iso[p] for p in IB_PHASES) / iso["fluid"],
             "floor_seconds": floor,
             "floor_over_fluid_step": sum(floor.values()) / iso["fluid"],
-            "warnings": sim.warnings}
+            "warnings": sim.warnings, **record.fields()}
 
 
 def run(o: Options) -> dict:

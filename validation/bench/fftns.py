@@ -6,39 +6,69 @@ Peer anchor (REFERENCES.md, this machine): IB2d's Python version, 0.040 s per st
 """
 from __future__ import annotations
 
+import math
 import time
 
-from ..base import Benchmark, Integer, Switch, options
+from ..base import Benchmark, Integer, LoadRecord, OptionError, Switch, Threads, options
 from ..cases._common import CF2010_SHEAR_RATE, DENSITY, VISCOSITY
 
 IB2D_SECONDS_PER_STEP = {256: 0.040, 512: 0.196}
 IB2D_MARKERS = {256: 512, 512: 1024}
 
+#: rows of fluid beyond each wall (the cosine4 kernel's support)
+GAP = 4
+#: the smallest box: two gaps of GAP rows and a channel of at least the delta's support (4 rows)
+MIN_SIZE = 2 * GAP + 4
+
 
 @options
 class Options:
-    size: Integer(ge=16) = 256
-    """Grid nodes N along each side of the periodic box (N x N), a product of primes <= 13.
+    size: Integer(ge=MIN_SIZE) = 256
+    """Grid nodes N along each side of the periodic box (N x N), >= 12 (two wall gaps of 4 rows
+    and a channel of at least the delta kernel's 4-row support), a product of primes <= 13.
     Default 256."""
-    threads: Integer(ge=0) = 0
-    """Threads (FFTW and numba); 0 (the default): all of numba's threads."""
+    threads: Threads() = 0
+    """Threads (FFTW and numba), 0 to this machine's cores; 0 (the default): automatic, the
+    cores other processes leave free now."""
     steps: Integer(ge=1, none=True) = None
     """Coupled steps to time. Default: about 3 s of work."""
     advection: Switch() = True
     """Full Navier-Stokes (true, the default) or Stokes flow (false)."""
 
 
-def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
-                advection: bool = True) -> dict:
-    import numba
+def check(o) -> None:
+    """Refuse a size the FFT solver cannot plan (a prime factor above 13) or that would not fit
+    in memory, naming --size (the scene's own checks, made without any work)."""
+    from ibframe.errors import SceneError
+    from solvers.fftns.fft import FAST_PRIMES, largest_prime_factor
+    p = largest_prime_factor(o.size)
+    if p > FAST_PRIMES[-1]:
+        good = [n for n in range(o.size - 1, MIN_SIZE - 1, -1)
+                if largest_prime_factor(n) <= FAST_PRIMES[-1]][:1]
+        good += [n for n in range(o.size + 1, 2 * o.size + 2)
+                 if largest_prime_factor(n) <= FAST_PRIMES[-1]][:1]
+        raise OptionError(f"--size {o.size} has the prime factor {p}: the FFT solver plans only "
+                          f"sizes whose prime factors are <= {FAST_PRIMES[-1]} (e.g. "
+                          f"{' or '.join(str(n) for n in good)})")
+    from ibframe.resources import physical_memory_bytes
+    total = physical_memory_bytes()
+    # the FFT solver's own estimate (solvers.fftns.solver: ~28 float64 values per node)
+    per_node = 16 * 8 + 12 * 8
+    if total and o.size ** 2 * per_node > 0.8 * total:
+        raise OptionError(f"--size {o.size} needs about {o.size ** 2 * per_node / 2**30:.3g} GiB, "
+                          f"more than 80% of this machine's {total / 2**30:.3g} GiB: --size "
+                          f"must be <= {int(math.sqrt(0.8 * total / per_node))}")
+    try:
+        import ibframe
+        ibframe.load_scene(bench_scene(o.size, 1, o.advection))
+    except SceneError as exc:
+        raise OptionError(f"--size {o.size}: {exc}") from None
 
-    import ibframe
-    from ibframe.simulation import build
 
-    gap = 4
-    n_threads = threads or numba.config.NUMBA_NUM_THREADS
-    h = 1e-6
-    scene = ibframe.load_scene({
+def bench_scene(size: int, threads: int, advection: bool = True) -> dict:
+    """The benchmark's scene dict: size x size box with walls GAP rows inside its edges."""
+    h, gap = 1e-6, GAP
+    return {
         "name": f"bench_fftns_{size}", "solver": "fftns",
         "domain": {"length": f"{size * h!r} m", "width": f"{(size - 2 * gap) * h!r} m",
                    "h": f"{h!r} m"},
@@ -47,8 +77,24 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
         "time": {"dt": "1e-7 s", "duration": "1 s"},
         "fftns": {"advection": advection, "wall_gap": f"{gap * h!r} m",
                   "tether_stiffness": "1e10 N/m^3"},
-        "machine": {"threads": int(n_threads)},
-    })
+        "machine": {"threads": int(threads)},
+    }
+
+
+def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
+                advection: bool = True) -> dict:
+    """Seconds per coupled step (module docstring). threads: 0 = automatic (the cores other
+    processes leave free now, :func:`ibframe.threads.auto_threads`); the counts used are in
+    the result. The other processes' load just before and during the timed steps is in
+    ``load``, ``trusted`` and (when not trusted) ``warning``."""
+    import numba
+
+    import ibframe
+    from ibframe.simulation import build
+    from ibframe.threads import auto_threads
+
+    n_threads = auto_threads(int(threads))
+    scene = ibframe.load_scene(bench_scene(size, n_threads, advection))
     sim = build(scene)
     out_threads = {"fftw_threads": sim.solver.config.threads,
                    "numba_threads": int(numba.get_num_threads())}
@@ -62,6 +108,8 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
         per = (time.perf_counter() - t0) / 10
         steps = max(20, int(3.0 / max(per, 1e-6)))
     # time the whole coupled step, then its parts on the same state
+    record = LoadRecord()        # other processes' load just before the timed steps ...
+    record.start()               # ... and during them
     t0 = time.perf_counter()
     sim.model.step(steps)
     total = (time.perf_counter() - t0) / steps
@@ -83,14 +131,17 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
     for _ in range(k):
         sim.coupling.interpolate(sim.solver.velocity(), X)
     t_interp = (time.perf_counter() - t0) / k
+    record.stop()
     out = {
         "solver": "fftns", "size": size, "markers": n_markers, "threads": int(n_threads),
+        "threads_requested": int(threads),
         **out_threads,
         "fft_backend": sim.solver.fft.backend, "advection": advection, "steps": steps,
         "seconds_per_step": total,
         "split_seconds": {"fluid": t_fluid, "forces": t_force, "spread": t_spread,
                           "interpolate": t_interp},
         "fluid_fraction": t_fluid / total,
+        **record.fields(),
     }
     if size in IB2D_SECONDS_PER_STEP:
         out["ib2d_seconds_per_step"] = IB2D_SECONDS_PER_STEP[size]
@@ -105,4 +156,4 @@ def run(o: Options) -> dict:
 
 
 BENCHMARK = Benchmark("fftns", "seconds per coupled IB step of the FFT Navier-Stokes solver on "
-                      "an N x N box with two tethered walls", Options, run)
+                      "an N x N box with two tethered walls", Options, run, check)

@@ -41,17 +41,20 @@ from numba import prange
 
 from solvers.lbm import _kernels as K
 
-from ..base import Benchmark, Choice, Integer, Switch, options
+from ..base import (Benchmark, Choice, Integer, LoadRecord, OptionError, Switch, Threads,
+                    options)
 
 
 @options
 class Options:
     size: Integer(ge=3) = 1024
-    """Lattice nodes N along each side (N x N). Default 1024."""
+    """Lattice nodes N along each side (N x N), >= 3 (a row at each wall and one between), as
+    many as fit in 80 % of this machine's memory. Default 1024."""
     precision: Choice("float64", "float32") = "float64"
     """Storage precision of the populations: float64 or float32. Default float64."""
-    threads: Integer(ge=0) = 0
-    """Threads; 0 (the default): all of numba's threads."""
+    threads: Threads() = 0
+    """Threads, 0 to this machine's cores; 0 (the default): automatic, the cores other
+    processes leave free now."""
     steps: Integer(ge=1, none=True) = None
     """Time steps per timed round. Default: about 0.35 s of work per round."""
     with_force: Switch() = False
@@ -61,6 +64,32 @@ class Options:
 _ROUNDS = 5
 _ROUND_SECONDS = 0.35
 _DRAM_BYTES_PER_ARRAY = 256 * 2 ** 20
+
+
+def bench_bytes(size: int, precision: str) -> int:
+    """Memory [bytes] the benchmark allocates at this size: the populations (9 per node, padded
+    rows), the bandwidth arrays of the same footprint (triad: 3 arrays, in-place: 1), the
+    force, velocity and density fields, and the DRAM triad's 3 x 256 MiB."""
+    item = np.dtype(precision).itemsize
+    f = 9 * size * K.padded_nx(size) * item
+    fields = (2 * 2 * (size + 4) * size + size * size) * item
+    return 3 * f + fields + 3 * _DRAM_BYTES_PER_ARRAY
+
+
+def check(o) -> None:
+    """Refuse a size whose arrays would not fit in 80 % of this machine's memory."""
+    from ibframe.resources import physical_memory_bytes
+    total = physical_memory_bytes()
+    need = bench_bytes(o.size, o.precision)
+    if total and need > 0.8 * total:
+        lo, hi = 3, o.size
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if bench_bytes(mid, o.precision) <= 0.8 * total else (lo, mid)
+        raise OptionError(f"--size {o.size} needs about {need / 2**30:.3g} GiB ({o.precision} "
+                          f"populations, bandwidth arrays of the same size and 0.75 GiB for the "
+                          f"DRAM triad), more than 80% of this machine's {total / 2**30:.3g} "
+                          f"GiB: --size must be <= {lo} with --precision {o.precision}")
 
 
 @nb.njit(parallel=True, fastmath=True, cache=True)
@@ -114,15 +143,20 @@ class _Lattice:
             self.parity ^= 1
 
 
-def bench_kernel(size: int, precision: str = "float64", threads: int = 2,
+def bench_kernel(size: int, precision: str = "float64", threads: int = 0,
                  steps: "int | None" = None, with_force: bool = False) -> dict:
     """MLUPS of the AA kernels on a size x size channel (module docstring), with rooflines.
 
-    steps: steps per timed round (default: about 0.35 s of work per round); ``_ROUNDS`` rounds
-    per mode, interleaved with the bandwidth measurements; ``mlups`` and ``seconds`` are from
-    the best round, ``mlups_median`` the median round. Takes ~10 s at 1024^2 (plus a one-time
-    compilation of the kernels, cached on disk).
+    threads: 0 = automatic (the cores other processes leave free now,
+    :func:`ibframe.threads.auto_threads`), else clipped to the cores; ``threads`` in the result
+    is the count used. steps: steps per timed round (default: about 0.35 s of work per round);
+    ``_ROUNDS`` rounds per mode, interleaved with the bandwidth measurements; ``mlups`` and
+    ``seconds`` are from the best round, ``mlups_median`` the median round. The other
+    processes' load just before and during the timed rounds is in ``load``, ``trusted`` and
+    (when not trusted) ``warning`` (:class:`validation.base.LoadRecord`). Takes ~10 s at
+    1024^2 (plus a one-time compilation of the kernels, cached on disk).
     """
+    from ibframe.threads import auto_threads
     dtype = np.dtype(precision)
     if dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise ValueError("precision must be 'float32' or 'float64'")
@@ -130,10 +164,12 @@ def bench_kernel(size: int, precision: str = "float64", threads: int = 2,
     if size < 3:
         raise ValueError("size must be >= 3")
     old_threads = nb.get_num_threads()
-    nthr = max(1, min(int(threads), nb.config.NUMBA_NUM_THREADS))
+    nthr = auto_threads(int(threads))
     nb.set_num_threads(nthr)
     try:
-        return _bench(size, dtype, nthr, steps, with_force)
+        out = _bench(size, dtype, nthr, steps, with_force)
+        out["threads_requested"] = int(threads)
+        return out
     finally:
         nb.set_num_threads(old_threads)
 
@@ -169,12 +205,15 @@ def _bench(size, dtype, nthr, steps, with_force):
     _triad(da, db, dc, 1.0)
 
     t_main, t_coup, t_tri, t_inp, t_dram = [], [], [], [], []
+    record = LoadRecord()        # other processes' load just before the timed rounds ...
+    record.start()               # ... and during them
     for _ in range(_ROUNDS):
         t_main.append(_timed(lambda: lat.run(steps, lat.args_main)))
         t_tri.append(min(_timed(lambda: _triad(ta, tb, tc, 1.0)) for _ in range(3)))
         t_coup.append(_timed(lambda: lat.run(steps, lat.args_coupled)))
         t_inp.append(min(_timed(lambda: _inplace(ia, 1.0)) for _ in range(3)))
         t_dram.append(min(_timed(lambda: _triad(da, db, dc, 1.0)) for _ in range(2)))
+    record.stop()
     del da, db, dc, ta, tb, tc, ia
 
     item = dtype.itemsize
@@ -218,18 +257,18 @@ def _bench(size, dtype, nthr, steps, with_force):
         "nxp": lat.nxp,
         "load_avg_1min_at_start": load,
         "threading_layer": nb.threading_layer(),
+        **record.fields(),
     }
 
 
 def run(o: Options) -> dict:
     """``ibframe bench lbm``: MLUPS of the fused stream-collide kernel, size x size channel."""
-    n = o.threads or nb.config.NUMBA_NUM_THREADS
-    return bench_kernel(o.size, precision=o.precision, threads=n, steps=o.steps,
+    return bench_kernel(o.size, precision=o.precision, threads=o.threads, steps=o.steps,
                         with_force=o.with_force)
 
 
 BENCHMARK = Benchmark("lbm", "MLUPS of the fused AA lattice Boltzmann kernels on an N x N "
-                      "channel, with bandwidth rooflines", Options, run)
+                      "channel, with bandwidth rooflines", Options, run, check)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from ibframe.scene import load_scene
 from ibframe.simulation import build
 from solvers.fftns.solver import TETHER_DT_COEFF
 
-from ..base import Choice, Integers, Real, SolverName, options
+from ..base import (Choice, Integers, OptionError, Real, SolverName, options, plan_steps,
+                    run_sim, scene_steps)
 from ..plots import plot_convergence, plot_temporal_convergence
 
 # The plasma of Crowl & Fogelson 2010 (section 3), shared by every case: the numbers the cases
@@ -39,6 +40,14 @@ DENSITY = f"{RHO * 1e-3:g} g/cm^3"
 CF2010_SHEAR_RATE = 1100.0
 #: the width of the channel cases [um]
 WIDTH_UM = 50.0
+
+#: the allowed values of the option ``tau`` (the LBM's tau = 1/2 + 3 nu dt / h^2, Crowl &
+#: Fogelson 2010 after eq. 6; the BGK/TRT collision is unstable at tau <= 1/2)
+TAU_RULE = "a number > 1/2 (LBM stability: tau must be > 1/2)"
+
+#: the LBM's bound on the expected lattice Mach number in the cases' scenes (their
+#: ``lbm.max_mach``)
+CASE_MAX_MACH = 0.3
 
 #: the grid spacing (h = 1/7 um) of Crowl & Fogelson 2010, used by the membrane cases
 CF2010_H = 1e-6 / 7.0
@@ -114,9 +123,87 @@ def channel_scene(case: str, n: int, solver: str, tau: float, collision: str, t_
         "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
         "flow": flow,
         "time": {"dt": f"{dt!r} s", "duration": f"{steps * dt!r} s"},
-        "lbm": {"collision": collision, "precision": precision, "max_mach": 0.3},
+        "lbm": {"collision": collision, "precision": precision, "max_mach": CASE_MAX_MACH},
         "output": {"profile_plot": False},
     }
+
+
+def _channel_raws(case: str, o, nx: int) -> dict:
+    """n -> the scene dict of each run of a channel study (options ``o``), with the FFT solver's
+    tether stiffness: one for all grids (it must not need re-tuning), a quarter of the largest
+    stable one at the coarsest grid, dt_max = C sqrt(rho h / kappa)."""
+    resolutions = tuple(o.resolutions)
+    extra = {}
+    if o.solver == "fftns":
+        n0 = min(resolutions)
+        h0 = WIDTH_UM * 1e-6 / n0
+        kappa = tether_stiffness(0.25, h0, lbm_dt(o.tau, h0))
+        extra = {"fftns": {"tether_stiffness": f"{kappa!r} N/m^3"}}
+    raws = {}
+    for n in resolutions:
+        raw = channel_scene(case, n, o.solver, o.tau, o.collision, o.time, nx, o.precision)
+        for k, v in extra.items():
+            raw.setdefault(k, {}).update(v)
+        raws[n] = raw
+    return raws
+
+
+def check_lbm_mach(u_max: float, tau: float, n: int, h: float, what: str) -> None:
+    """OptionError unless the LBM's expected lattice Mach number Ma = u dt sqrt(3) / h, with
+    dt = (tau - 1/2) h^2 / (3 nu) (:func:`lbm_dt`), is at most :data:`CASE_MAX_MACH` at the grid
+    of spacing h [m] (``n`` nodes across): Ma grows with tau - 1/2, so the message gives the
+    largest tau this grid takes. u_max [m/s]: the flow's largest expected speed (``what``)."""
+    ma = u_max * lbm_dt(tau, h) * math.sqrt(3.0) / h
+    if ma > CASE_MAX_MACH:
+        tau_max = 0.5 + (tau - 0.5) * CASE_MAX_MACH / ma
+        raise OptionError(
+            f"--tau {tau:g} with {n} nodes across gives the LBM a lattice Mach number {ma:.3g} "
+            f"for {what} {u_max:.3g} m/s (Ma = u dt sqrt(3) / h, dt = (tau - 1/2) h^2 / (3 nu)): "
+            f"must be <= {CASE_MAX_MACH:g}, so --tau must be <= {tau_max:.4g} at {n} nodes "
+            f"(or use finer --resolutions)")
+
+
+def check_scenes(raws, what, inspect=None) -> None:
+    """Load and build the scene dict of every run a case will make (``raws``: an iterable of
+    (raw scene dict, the flags that made it, e.g. '--resolutions 17')), taking no step: a
+    scene the framework refuses (a grid the solver cannot plan, a duration shorter than a
+    step, ...) becomes one OptionError line naming those flags, before any work. ``what``:
+    the options' other flags that shape every scene, e.g. '--solver fftns'. ``inspect(sim,
+    flags)``: further checks of each built simulation (raising OptionError)."""
+    import warnings
+
+    from ibframe.errors import IbframeWarning, SceneError
+
+    seen = set()
+    for raw, flags in raws:
+        key = repr(raw)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", IbframeWarning)
+                sim = build(load_scene(raw))
+        except SceneError as exc:
+            raise OptionError(f"{flags} ({what}): the run's scene is refused: {exc}") from None
+        if inspect is not None:
+            inspect(sim, flags)
+
+
+def check_channel(case: str, o, nx: int = 4) -> None:
+    """Options ``o`` of a channel case the solver can run (before any work): the LBM's lattice
+    Mach number at the coarsest grid (:func:`check_lbm_mach`), then every run's scene
+    (:func:`check_scenes`)."""
+    from ibframe.flow import drive_of
+
+    raws = _channel_raws(case, o, nx)
+    if o.solver == "lbm":
+        n0 = min(raws)
+        u_max = drive_of(load_scene(raws[n0])).u_max
+        check_lbm_mach(u_max, o.tau, n0, WIDTH_UM * 1e-6 / n0,
+                       {"poiseuille": "the centre-line speed", "couette": "the wall speed"}[case])
+    check_scenes(((raw, f"--resolutions {n}") for n, raw in raws.items()),
+                 f"--solver {o.solver}, --tau {o.tau:g}")
 
 
 def channel_convergence(case: str, o, nx: int = 4, overrides=()) -> CaseResult:
@@ -128,24 +215,14 @@ def channel_convergence(case: str, o, nx: int = 4, overrides=()) -> CaseResult:
     solver, resolutions, tau, collision = o.solver, tuple(o.resolutions), o.tau, o.collision
     t_end_diff, precision = o.time, o.precision
     hs, errs, dts, steps, walls, reports = [], [], [], [], [], []
-    extra = {}
-    if solver == "fftns":
-        # one tether stiffness for all grids (it must not need re-tuning): a quarter of the
-        # largest stable one at the coarsest grid, dt_max = C sqrt(rho h / kappa)
-        n0 = min(resolutions)
-        raw0 = channel_scene(case, n0, solver, tau, collision, t_end_diff, nx, precision)
-        h0 = WIDTH_UM * 1e-6 / n0
-        dt0 = float(raw0["time"]["dt"].split()[0])
-        kappa = tether_stiffness(0.25, h0, dt0)
-        extra = {"fftns": {"tether_stiffness": f"{kappa!r} N/m^3"}}
+    raws = _channel_raws(case, o, nx)
+    scenes = {n: load_scene(raw, overrides=overrides) for n, raw in raws.items()}
+    plan_steps(sum(scene_steps(sc) for sc in scenes.values()))
     for n in resolutions:
-        raw = channel_scene(case, n, solver, tau, collision, t_end_diff, nx, precision)
-        for k, v in extra.items():
-            raw.setdefault(k, {}).update(v)
-        scene = load_scene(raw, overrides=overrides)
+        scene = scenes[n]
         sim = build(scene)
         t0 = time.perf_counter()
-        res = sim.run(progress=False, output=False)
+        res = run_sim(sim, f"{solver} n={n}")
         walls.append(time.perf_counter() - t0)
         fld = sim.solver.fields()["velocity"]
         g = sim.solver.ib_grid
@@ -159,13 +236,14 @@ def channel_convergence(case: str, o, nx: int = 4, overrides=()) -> CaseResult:
         steps.append(res.steps)
         reports.append(res.report)
     pair, fit = observed_orders(hs, errs)
+    kappa = raws[resolutions[0]].get("fftns", {}).get("tether_stiffness")
     return CaseResult(case=case, solver=solver, h=hs, errors=errs,
                       observed_order=pair[-1] if pair else float("nan"), pairwise_orders=pair,
                       fit_order=fit, resolutions=list(resolutions), dt=dts, steps=steps,
                       wall_seconds=walls,
                       parameters={"tau": tau, "collision": collision, "t_end_over_W2_nu": t_end_diff,
-                                  "tether_stiffness_N_m3": (float(extra["fftns"]["tether_stiffness"].split()[0])
-                                                            if extra else None),
+                                  "tether_stiffness_N_m3": (float(kappa.split()[0])
+                                                            if kappa else None),
                                   "width_m": WIDTH_UM * 1e-6, "nu_m2_s": NU, "nx": nx,
                                   "precision": precision},
                       reports=reports, at_roundoff=bool(max(errs) < 1e-9))
@@ -223,7 +301,7 @@ def shear_cell_scene(name, solver, shear_rate, dt, duration, cell, n=70, **secti
            "flow": {"drive": "couette", "top_wall_velocity": f"{shear_rate * L / 2!r} m/s",
                     "bottom_wall_velocity": f"{-shear_rate * L / 2!r} m/s"},
            "time": {"dt": f"{dt!r} s", "duration": f"{duration!r} s"},
-           "lbm": {"collision": "trt", "max_mach": 0.3},
+           "lbm": {"collision": "trt", "max_mach": CASE_MAX_MACH},
            "fftns": {"tether_stiffness": f"{tether_stiffness(0.1, CF2010_H, dt)!r} N/m^3"},
            "output": {"profile_plot": False},
            "cells": [{"center": [f"{L / 2!r} m", f"{L / 2!r} m"], **cell}]}
@@ -237,9 +315,11 @@ class ChannelOptions:
 
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
-    resolutions: Integers(ge=4) = (16, 32, 64)
-    """Rows across the channel, one run each, e.g. 16,32,64 (the default)."""
-    tau: Real(gt=0.5) = 1.0
+    resolutions: Integers(ge=4, at_least=2, purpose="resolutions for an observed order") = (
+        16, 32, 64)
+    """Rows across the channel (>= 4: the delta kernel's support; at least two, each once), one
+    run each, e.g. 16,32,64 (the default)."""
+    tau: Real(gt=0.5, what=TAU_RULE) = 1.0
     """LBM relaxation time kept fixed under refinement; sets dt = (tau - 1/2) h^2 / (3 nu) for
     every solver (dimensionless, > 1/2). Default 1."""
     collision: Choice("bgk", "trt") = "bgk"

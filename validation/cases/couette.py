@@ -7,8 +7,8 @@ resolutions, and its observed order of convergence.
 from __future__ import annotations
 
 from ..base import Case, Real, options
-from ._common import (ChannelOptions, CaseResult, channel_convergence, convergence_figure,
-                      convergence_summary)
+from ._common import (ChannelOptions, CaseResult, channel_convergence, check_channel,
+                      convergence_figure, convergence_summary)
 
 
 @options
@@ -27,8 +27,13 @@ def run(options: Options) -> dict:
     return measure(options).to_dict()
 
 
+def check(options: Options) -> None:
+    """Refuse, before any work, options the solver cannot run (:func:`._common.check_channel`)."""
+    check_channel("couette", options)
+
+
 summary = convergence_summary
 figure = convergence_figure
 
 CASE = Case("couette", "start-up of plane Couette flow (top wall 5 mm/s) at t = 0.1 W^2/nu: "
-            "error and observed order against h", Options, run, summary, figure)
+            "error and observed order against h", Options, run, summary, figure, check)

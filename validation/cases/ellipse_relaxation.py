@@ -13,8 +13,9 @@ from ibframe.scene import load_scene
 from ibframe.simulation import TimeInterval, build
 from structures.membrane import DYN_CM, DYN_PER_CM, PLATELET_DEFAULTS
 
-from ..base import Case, Integers, Real, SchemeNames, SolverName, Time, all_schemes, options
-from ._common import DENSITY, VISCOSITY, convergence_figure, observed_orders
+from ..base import (Case, Integers, OptionError, Real, SchemeNames, SolverName, Time,
+                    all_schemes, options, plan_steps, run_sim, scene_steps)
+from ._common import DENSITY, VISCOSITY, check_scenes, convergence_figure, observed_orders
 
 #: the periodic box [m] and the initial semi-axes of the ellipse [m]
 BOX = 10e-6
@@ -36,6 +37,24 @@ PLATELET_MODULI = {
 #: quadratic and the ellipse stalls (measured: axis ratio 1.021 after 40 ms).
 RELAX_PRESTRETCH = 0.9
 
+#: diameter [m] of the membrane's rest circle
+REST_DIAMETER = RELAX_PRESTRETCH * 2 * math.sqrt(AXES[0] * AXES[1])
+
+#: the fewest nodes across the box: the rest circle (3.44 um) must be at least as wide as the
+#: cosine4 kernel's support 4 h (below it the framework warns that the grid cannot resolve the
+#: cell; measured at 3 ms: final axis ratio 1.005 at 10 nodes, 1.05 at 8, 1.19 at 6, against
+#: 1.002-1.003 from 12 on)
+MIN_NODES = 12
+
+#: the fewest markers a membrane gets (``structures.shapes``): a coarser spacing is not used
+MIN_MARKERS = 8
+
+
+def time_step(n: int) -> float:
+    """dt [s] of the run with n nodes across the box: 4e-8 s x 20 / n (the explicit IB limit is
+    proportional to h)."""
+    return 4e-8 * 20 / n
+
 
 @options
 class Options:
@@ -44,17 +63,23 @@ class Options:
     schemes: SchemeNames() = dataclasses.field(default_factory=all_schemes)
     """IB time schemes, one study each, e.g. explicit,midpoint. Default: every registered
     scheme."""
-    resolutions: Integers(ge=4, example="20,40,80") = (20, 40, 80)
-    """Nodes across the 10 um box, one run each, e.g. 20,40,80 (the default); dt = 4e-8 s x
-    20 / n."""
+    resolutions: Integers(ge=MIN_NODES, example="20,40,80", at_least=2,
+                          purpose="resolutions for an observed order") = (20, 40, 80)
+    """Nodes across the 10 um box (>= 12: the 3.44 um rest circle must span the delta kernel's
+    support 4 h; at least two, each once), one run each, e.g. 20,40,80 (the default); dt =
+    4e-8 s x 20 / n."""
     t_end: Time(gt=0) = 3e-3
     """Simulated time of each run, e.g. '3 ms' or 3e-3 (seconds). Default 3 ms."""
     marker_spacing: Real(gt=0, le=4) = 0.5
-    """Membrane marker spacing in units of h, in (0, 4]. Default 0.5 (the rule of Crowl &
-    Fogelson 2010: at most h/2)."""
+    """Membrane marker spacing in units of h, in (0, 4], coarse enough for at least 8 markers
+    on the membrane at every grid. Default 0.5 (the rule of Crowl & Fogelson 2010: at most
+    h/2)."""
 
 
 def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
+    """The scene dict of one run: the ellipse of semi-axes ``axes`` [m] (rest circle
+    ``RELAX_PRESTRETCH`` x its equal-area diameter) at the centre of an L x L periodic box,
+    grid spacing h [m], to t_end [s] at dt [s]; markers ``spacing`` h apart."""
     D = RELAX_PRESTRETCH * 2 * math.sqrt(axes[0] * axes[1])
     n = int(round(L / h))
     return {"name": "ellipse_relaxation", "solver": solver,
@@ -67,6 +92,29 @@ def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
             "cells": [{"kind": "platelet", "diameter": f"{D!r} m", "center": [f"{L / 2!r} m", f"{L / 2!r} m"],
                        "initial_axes": [f"{axes[0]!r} m", f"{axes[1]!r} m"],
                        **PLATELET_MODULI, "marker_spacing": spacing}]}
+
+
+def check(o: Options) -> None:
+    """Refuse, before any work: a run shorter than its time step, a marker spacing too coarse
+    for 8 markers on the rest circle at some grid (the membrane would take 8 at a finer
+    spacing than asked), and a grid the solver cannot build."""
+    n0 = min(o.resolutions)
+    if o.t_end < time_step(n0):
+        raise OptionError(f"--t-end {o.t_end:g} s is shorter than one time step at {n0} nodes "
+                          f"(dt = 4e-8 s x 20 / n = {time_step(n0):.3g} s): --t-end must be >= "
+                          f"{time_step(n0):.3g} s")
+    perimeter = math.pi * REST_DIAMETER
+    for n in o.resolutions:
+        markers = math.ceil(perimeter / (o.marker_spacing * BOX / n))
+        if markers < MIN_MARKERS:
+            most = perimeter / ((MIN_MARKERS - 1) * BOX / n)
+            raise OptionError(f"--marker-spacing {o.marker_spacing:g} at {n} nodes puts only "
+                              f"{markers} markers on the {REST_DIAMETER * 1e6:.3g} um rest "
+                              f"circle (a membrane takes at least {MIN_MARKERS}): "
+                              f"--marker-spacing must be < {most:.3g} at {n} nodes")
+    check_scenes(((relax_scene(o.solver, o.schemes[0], BOX / n, time_step(n), o.t_end,
+                               spacing=o.marker_spacing), f"--resolutions {n}")
+                  for n in o.resolutions), f"--solver {o.solver}")
 
 
 def run(o: Options) -> dict:
@@ -87,13 +135,15 @@ def run(o: Options) -> dict:
     ``final_axis_ratio`` reports it."""
     solver, schemes, t_end, marker_spacing = o.solver, tuple(o.schemes), o.t_end, o.marker_spacing
     out = {"case": "ellipse-relaxation", "solver": solver, "t_end_s": t_end, "schemes": {}}
+    scenes = {(scheme, n): load_scene(relax_scene(solver, scheme, BOX / n, time_step(n), t_end,
+                                                  spacing=marker_spacing))
+              for scheme in schemes for n in o.resolutions}
+    plan_steps(sum(scene_steps(sc) for sc in scenes.values()))
     for scheme in schemes:
         hs, errs, drift, ratio, walls, history = [], [], [], [], [], []
         for n in o.resolutions:
             h = BOX / n
-            dt = 4e-8 * 20 / n
-            sim = build(load_scene(relax_scene(solver, scheme, h, dt, t_end,
-                                               spacing=marker_spacing)))
+            sim = build(scenes[scheme, n])
             cell = sim.cells.cells[0]
             d0 = sim.cells.diagnostics(sim.structures.X)
             t0 = time.perf_counter()
@@ -101,7 +151,7 @@ def run(o: Options) -> dict:
             sim.add_callback(lambda s: hist.append(
                 (s.solver.t, float(s.cells.diagnostics(s.structures.X)["axis_ratio"][0]))),
                 TimeInterval(t_end / 10), "axis_ratio_history")
-            sim.run(until=t_end, progress=False, output=False)
+            run_sim(sim, f"{solver} {scheme} n={n}", until=t_end)
             walls.append(time.perf_counter() - t0)
             history.append(hist)
             d1 = sim.cells.diagnostics(sim.structures.X)
@@ -112,7 +162,7 @@ def run(o: Options) -> dict:
             errs.append(abs(r_fin / r_eq - 1))
             drift.append((A1 / A0 - 1) / sim.solver.t)
             ratio.append(float(d1["axis_ratio"][0]))
-        pair, fit = observed_orders(hs, errs) if len(hs) > 1 else ([float("nan")], float("nan"))
+        pair, fit = observed_orders(hs, errs)
         out["schemes"][scheme] = {"h": hs, "errors": errs, "radius_error": errs,
                                   "area_drift_per_s": drift, "final_axis_ratio": ratio,
                                   "axis_ratio_history": history,
@@ -148,4 +198,5 @@ def figure(result: dict, path) -> list:
 
 
 CASE = Case("ellipse-relaxation", "an elliptical membrane relaxing to a circle at rest: area "
-            "drift, radius error and its order, per IB scheme", Options, run, summary, figure)
+            "drift, radius error and its order, per IB scheme", Options, run, summary, figure,
+            check)

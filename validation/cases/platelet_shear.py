@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import math
 import time
 import warnings
 
@@ -14,8 +15,8 @@ from ibframe.errors import IbframeWarning
 from ibframe.scene import load_scene
 from ibframe.simulation import TimeInterval, build
 
-from ..base import Case, Reals, SolverName, Time, options
-from ._common import CF2010_H, shear_cell_scene
+from ..base import Case, OptionError, Reals, SolverName, Time, options, plan_steps, run_sim
+from ._common import CASE_MAX_MACH, CF2010_H, check_scenes, shear_cell_scene
 
 #: radius R [m] of the platelet the scene builds (a cell of kind 'platelet' without a diameter:
 #: a 2 um circle, ``structures.shapes.rest_shape``)
@@ -27,12 +28,14 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     shear_rates: Reals(gt=0, unit="1/s", example="100,600,1200") = (100.0, 600.0, 1200.0)
-    """Shear rates [1/s], written without the unit, one run each. Default 100,600,1200."""
+    """Shear rates [1/s], written without the unit, each once, one run each (LBM: the walls'
+    lattice Mach number at --dt must stay <= 0.3). Default 100,600,1200."""
     t_end: Time(gt=0) = 2e-4
     """Simulated time of each run, e.g. '0.2 ms' or 2e-4 (seconds). Default 2e-4 s (about 17
     membrane relaxation times mu R / S)."""
     dt: Time(gt=0) = 2e-8
-    """Time step, e.g. '20 ns' or 2e-8 (seconds). Default 2e-8 s (Crowl & Fogelson's)."""
+    """Time step, e.g. '20 ns' or 2e-8 (seconds), <= --t-end and <= the platelet's estimated
+    explicit-IB limit. Default 2e-8 s (Crowl & Fogelson's)."""
 
 
 def shape_deviation(sim) -> tuple[float, float]:
@@ -41,6 +44,42 @@ def shape_deviation(sim) -> tuple[float, float]:
     r = np.hypot(X[:, 0] - X[:, 0].mean(), X[:, 1] - X[:, 1].mean())
     return (float(np.max(np.abs(r / r.mean() - 1))),
             float(sim.cells.diagnostics(sim.structures.X)["axis_ratio"][0] - 1))
+
+
+def _scene(o: Options, g: float) -> dict:
+    return shear_cell_scene("platelet_shear", o.solver, g, o.dt, o.t_end, {"kind": "platelet"})
+
+
+def check(o: Options) -> None:
+    """Refuse, before any work: a run shorter than one step; a shear rate whose walls move
+    the LBM at a lattice Mach number above 0.3; a dt above the platelet's estimated explicit-IB
+    limit c mu h / E (the run would blow up); a scene the solver cannot build."""
+    from ibframe.flow import drive_of
+    from ibframe.scene import load_scene
+
+    if o.t_end < o.dt:
+        raise OptionError(f"--t-end {o.t_end:g} s is shorter than one time step (--dt "
+                          f"{o.dt:g} s): --t-end must be >= --dt")
+    if o.solver == "lbm":
+        for g in o.shear_rates:
+            u = drive_of(load_scene(_scene(o, g))).u_max
+            ma = u * o.dt * math.sqrt(3.0) / CF2010_H
+            if ma > CASE_MAX_MACH:
+                raise OptionError(
+                    f"--shear-rates {g:g} with --dt {o.dt:g} s moves the walls at {u:.3g} m/s, a "
+                    f"lattice Mach number {ma:.3g} for the LBM (Ma = u dt sqrt(3) / h): must "
+                    f"be <= {CASE_MAX_MACH:g}, so --shear-rates must be <= "
+                    f"{g * CASE_MAX_MACH / ma:.4g} 1/s at this --dt (or use a smaller --dt)")
+
+    def stable(sim, flags):
+        limit = sim.membrane_dt_limit()
+        if limit is not None and o.dt > limit[0]:
+            raise OptionError(f"--dt {o.dt:g} s is above the estimated explicit-IB limit of "
+                              f"the platelet, {limit[0]:.3g} s (c mu h / E; the run would blow "
+                              f"up): --dt must be <= {limit[0]:.3g} s")
+
+    check_scenes(((_scene(o, g), f"--shear-rates {g:g}") for g in o.shear_rates),
+                 f"--solver {o.solver}, --dt {o.dt:g} s", inspect=stable)
 
 
 def run(o: Options) -> dict:
@@ -52,9 +91,10 @@ def run(o: Options) -> dict:
     are those at the end of the run. t_end = 2e-4 s is about 17 membrane relaxation times
     mu R / S; the capillary number mu gamma R / S takes mu and S from the built scene."""
     solver, t_end, dt = o.solver, o.t_end, o.dt
+    plan_steps(len(o.shear_rates) * max(1, math.ceil(t_end / dt - 1e-9)))
     rows = []
     for g in o.shear_rates:
-        raw = shear_cell_scene("platelet_shear", solver, g, dt, t_end, {"kind": "platelet"})
+        raw = _scene(o, g)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IbframeWarning)
             sim = build(load_scene(raw))
@@ -65,7 +105,7 @@ def run(o: Options) -> dict:
 
         sim.add_callback(sample, TimeInterval(t_end / 20))
         t0 = time.perf_counter()
-        sim.run(until=t_end, progress=False, output=False)
+        run_sim(sim, f"{solver} {g:g} 1/s", until=t_end)
         if not seen or seen[-1][0] != sim.solver.step_count:
             sample(sim)     # the schedule's period need not divide the run's steps
         dev = max(0.0, max(v[1] for v in seen))
@@ -99,4 +139,4 @@ def figure(result: dict, path) -> list:
 
 CASE = Case("platelet-shear", "a platelet in Couette shear at Crowl & Fogelson's h and dt: "
             "largest deviation from a circle against the paper's 1 %", Options, run, summary,
-            figure)
+            figure, check)

@@ -16,12 +16,20 @@ from ibframe.errors import IbframeWarning, SimulationError
 from ibframe.scene import load_scene
 from ibframe.simulation import build
 
-from ..base import Case, Integer, SchemeNames, SolverName, all_schemes, options
-from ._common import CF2010_H, CF2010_SHEAR_RATE, shear_cell_scene
+from ..base import (Case, Integer, SchemeNames, SolverName, all_schemes, options, plan_steps,
+                    run_sim)
+from ._common import CF2010_H, CF2010_SHEAR_RATE, check_scenes, shear_cell_scene
 
 #: the bisection bracket [s]; its top is the dt of Crowl & Fogelson 2010, so "stable at the top"
 #: means the paper's dt is stable
 LO, CF2010_DT = 1e-12, 2e-8
+
+#: the fewest steps of a stability trial: shorter trials let an unstable dt pass (measured,
+#: explicit scheme, 10 bisection steps: the LBM's largest stable dt 1.91e-8 s at 10 steps,
+#: 4.92e-9 at 100, 4.21e-9 at 200, 3.61e-9 at 500, 3.34e-9 at 1000, 3.22e-9 at 2000, 3.12e-9
+#: at 4000; the FFT solver's 1.98e-8 at 10 steps, 9.87e-9 at 100, 9.59e-9 from 200 on). So
+#: the LBM's figure still falls by 3 % from 2000 to 4000 steps: the default is not converged.
+MIN_TRIAL_STEPS = 500
 
 
 @options
@@ -32,8 +40,9 @@ class Options:
     """IB time schemes to measure, e.g. explicit,midpoint. Default: every registered scheme."""
     iterations: Integer(ge=1) = 10
     """Bisection steps in log dt between 1e-12 s and Crowl & Fogelson's 2e-8 s. Default 10."""
-    steps: Integer(ge=10) = 2000
-    """Steps of each stability trial. Default 2000."""
+    steps: Integer(ge=MIN_TRIAL_STEPS) = 2000
+    """Steps of each stability trial, >= 500 (shorter trials let an unstable dt pass: the
+    LBM's limit measures 1.9e-8 s at 10 steps). Default 2000."""
 
 
 def stiff_scene(solver, scheme, dt, steps, area_modulus=None):
@@ -53,18 +62,27 @@ def _build(scene: dict):
         return build(load_scene(scene))
 
 
-def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus=None) -> bool:
+def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus=None, label=None) -> bool:
     """A single red cell (:func:`stiff_scene`) in shear (1100 1/s) at h = 1/7 um: stable if
-    ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %."""
+    ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %. A
+    guard's error (any SimulationError of the trial) means unstable: a blow-up is what a trial
+    looks for, so it never ends the case. ``label``: the run's name in a progress bar."""
     sim = _build(stiff_scene(solver, scheme, dt, steps, area_modulus))
     a0 = sim.cells.diagnostics(sim.structures.X)["area"][0]
     try:
         with np.errstate(all="ignore"):
-            sim.run(progress=False, output=False)
+            run_sim(sim, label)
+            a1 = sim.cells.diagnostics(sim.structures.X)["area"][0]
     except SimulationError:
         return False
-    a1 = sim.cells.diagnostics(sim.structures.X)["area"][0]
     return bool(np.isfinite(a1) and abs(a1 / a0 - 1) < 0.1)
+
+
+def check(o: Options) -> None:
+    """Refuse, before any work, a solver that cannot build the case's scene (each scheme's, at
+    the top of the bracket)."""
+    check_scenes(((stiff_scene(o.solver, scheme, CF2010_DT, o.steps), f"--schemes {scheme}")
+                  for scheme in o.schemes), f"--solver {o.solver}")
 
 
 def run(o: Options) -> dict:
@@ -77,15 +95,18 @@ def run(o: Options) -> dict:
     E = float(sim.cells.stiffness()[0])
     scale = sim.scene.fluid.viscosity * CF2010_H / E
     rows = []
+    plan_steps(len(o.schemes) * (1 + o.iterations) * steps)
     for scheme in o.schemes:
         a, b = LO, CF2010_DT
-        if stiff_run_is_stable(solver, scheme, b, steps):
+        if stiff_run_is_stable(solver, scheme, b, steps, label=f"{solver} {scheme} dt={b:.3g}"):
             rows.append({"scheme": scheme, "dt_max_s": b, "bracket": [b, None],
                          "c": b / scale, "seed_dt_stable": True})
+            plan_steps(-o.iterations * steps)      # no bisection needed
             continue
         for _ in range(o.iterations):
             mid = math.sqrt(a * b)
-            if stiff_run_is_stable(solver, scheme, mid, steps):
+            if stiff_run_is_stable(solver, scheme, mid, steps,
+                                   label=f"{solver} {scheme} dt={mid:.3g}"):
                 a = mid
             else:
                 b = mid
@@ -109,4 +130,4 @@ def figure(result: dict, path) -> list:
 
 
 CASE = Case("stiff-membrane", "largest stable dt per IB scheme with Crowl & Fogelson's stiff "
-            "red cell at h = 1/7 um, against mu h / E", Options, run, summary, figure)
+            "red cell at h = 1/7 um, against mu h / E", Options, run, summary, figure, check)

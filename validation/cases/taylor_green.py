@@ -13,8 +13,10 @@ import numpy as np
 from ibframe.scene import load_scene
 from ibframe.simulation import build
 
-from ..base import Case, Choice, Integer, Integers, Real, SolverName, Switch, options
-from ._common import (DENSITY, NU, VISCOSITY, convergence_figure, convergence_summary, lbm_dt,
+from ..base import (Case, Choice, Integer, Integers, Real, SolverName, Switch, options,
+                    plan_steps, run_sim)
+from ._common import (CASE_MAX_MACH, DENSITY, NU, TAU_RULE, VISCOSITY, check_lbm_mach,
+                      check_scenes, convergence_figure, convergence_summary, lbm_dt,
                       observed_orders)
 
 TG_LENGTH = 50e-6   # box side [m]
@@ -25,9 +27,11 @@ TG_U0 = 0.05        # velocity amplitude [m/s]  (Re = U0 L / nu ~ 2)
 class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
-    resolutions: Integers(ge=4) = (16, 32, 64)
-    """Nodes along each side of the box, one run each, e.g. 16,32,64 (the default)."""
-    tau: Real(gt=0.5) = 0.8
+    resolutions: Integers(ge=4, at_least=2, purpose="resolutions for an observed order") = (
+        16, 32, 64)
+    """Nodes along each side of the box (>= 4: the delta kernel's support; at least two, each
+    once), one run each, e.g. 16,32,64 (the default)."""
+    tau: Real(gt=0.5, what=TAU_RULE) = 0.8
     """LBM relaxation time kept fixed under refinement; sets dt = (tau - 1/2) h^2 / (3 nu) of
     the spatial study for every solver (dimensionless, > 1/2). Default 0.8."""
     collision: Choice("bgk", "trt") = "bgk"
@@ -35,8 +39,10 @@ class Options:
     temporal_n: Integer(ge=4) = 32
     """Nodes along each side of the grid of the temporal study (solvers other than lbm).
     Default 32."""
-    temporal_steps: Integers(ge=1, example="8,16,32,64") = (8, 16, 32, 64)
-    """Step counts of the temporal study (dt = t_end / steps), e.g. 8,16,32,64 (the default)."""
+    temporal_steps: Integers(ge=1, example="8,16,32,64", at_least=2,
+                             purpose="step counts for an observed temporal order") = (8, 16, 32, 64)
+    """Step counts of the temporal study (dt = t_end / steps; at least two, each once), e.g.
+    8,16,32,64 (the default)."""
     t_end_decay: Real(gt=0) = 1.0
     """End time in units of the velocity decay time 1 / (2 nu k^2) (dimensionless). Default 1."""
     advection: Switch() = True
@@ -53,20 +59,33 @@ def taylor_green_velocity(x, y, U0, k):
     return U0 * np.stack([-np.cos(k * X) * np.sin(k * Y), np.sin(k * X) * np.cos(k * Y)])
 
 
-def _tg_run(solver, n, dt, t_end, collision="bgk", extra=None):
-    """One Taylor-Green run: returns (final velocity, exact continuous, exact semi-discrete, E0,
-    E(t), t, steps, wall seconds, report)."""
+def _tg_steps(dt, t_end) -> int:
+    """Steps of a run to t_end [s] at dt [s]: t_end / dt, rounded, at least one."""
+    return max(1, int(round(t_end / dt)))
+
+
+def _tg_scene(solver, n, dt, t_end, collision="bgk", extra=None) -> dict:
+    """The scene dict of one Taylor-Green run: n x n periodic box, :func:`_tg_steps` steps of
+    dt [s]."""
     h = TG_LENGTH / n
-    steps = max(1, int(round(t_end / dt)))
+    steps = _tg_steps(dt, t_end)
     raw = {"name": f"taylor_green_n{n}", "solver": solver,
            "domain": {"length": f"{TG_LENGTH!r} m", "width": f"{TG_LENGTH!r} m", "h": f"{h!r} m",
                       "y_boundary": "periodic"},
            "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
            "time": {"dt": f"{dt!r} s", "duration": f"{steps * dt!r} s"},
-           "lbm": {"collision": collision, "max_mach": 0.3}, "output": {"profile_plot": False}}
+           "lbm": {"collision": collision, "max_mach": CASE_MAX_MACH},
+           "output": {"profile_plot": False}}
     for k, v in (extra or {}).items():
         raw.setdefault(k, {}).update(v)
-    scene = load_scene(raw)
+    return raw
+
+
+def _tg_run(solver, n, dt, t_end, collision="bgk", extra=None, label=None):
+    """One Taylor-Green run: returns (final velocity, exact continuous, exact semi-discrete, E0,
+    E(t), t, steps, wall seconds, report)."""
+    h = TG_LENGTH / n
+    scene = load_scene(_tg_scene(solver, n, dt, t_end, collision, extra))
     sim = build(scene)
     g = sim.solver.ib_grid
     k = 2 * np.pi / TG_LENGTH
@@ -74,7 +93,7 @@ def _tg_run(solver, n, dt, t_end, collision="bgk", extra=None):
     sim.solver.initialize(velocity=u0)
     e0 = sim.solver.kinetic_energy()
     t0 = time.perf_counter()
-    res = sim.run(progress=False, output=False)
+    res = run_sim(sim, label or f"{solver} n={n}")
     wall = time.perf_counter() - t0
     t = sim.solver.t
     u = sim.solver.fields()["velocity"]
@@ -86,6 +105,33 @@ def _tg_run(solver, n, dt, t_end, collision="bgk", extra=None):
 
 def _rel(a, b):
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def _t_end(o: Options) -> float:
+    """End time [s]: ``t_end_decay`` velocity decay times 1 / (2 nu k^2)."""
+    k = 2 * np.pi / TG_LENGTH
+    return o.t_end_decay / (2 * NU * k * k)
+
+
+def _extra(o: Options) -> dict:
+    return {"fftns": {"advection": o.advection}, "lbm": {"precision": o.precision}}
+
+
+def check(o: Options) -> None:
+    """Refuse, before any work, options the solver cannot run: the LBM's lattice Mach number
+    of the initial vortex (largest speed U0) at the coarsest grid, then the scene of every run
+    (e.g. a grid whose size the FFT solver cannot plan), the temporal study's included."""
+    if o.solver == "lbm":
+        n0 = min(o.resolutions)
+        check_lbm_mach(TG_U0, o.tau, n0, TG_LENGTH / n0, "the vortex's largest speed")
+    t_end, extra = _t_end(o), _extra(o)
+    raws = [(_tg_scene(o.solver, n, lbm_dt(o.tau, TG_LENGTH / n), t_end, o.collision, extra),
+             f"--resolutions {n}") for n in o.resolutions]
+    if o.solver != "lbm" and not o.resolutions_only:   # one grid: its first run stands for all
+        m = o.temporal_steps[0]
+        raws.append((_tg_scene(o.solver, o.temporal_n, t_end / m, t_end, o.collision, extra),
+                     f"--temporal-n {o.temporal_n}"))
+    check_scenes(raws, f"--solver {o.solver}")
 
 
 def run(o: Options) -> dict:
@@ -101,8 +147,11 @@ def run(o: Options) -> dict:
     """
     solver, tau, collision = o.solver, o.tau, o.collision
     k = 2 * np.pi / TG_LENGTH
-    t_end = o.t_end_decay / (2 * NU * k * k)
-    extra = {"fftns": {"advection": o.advection}, "lbm": {"precision": o.precision}}
+    t_end = _t_end(o)
+    extra = _extra(o)
+    temporal = solver != "lbm" and not o.resolutions_only
+    plan_steps(sum(_tg_steps(lbm_dt(tau, TG_LENGTH / n), t_end) for n in o.resolutions)
+               + (sum(_tg_steps(t_end / m, t_end) for m in o.temporal_steps) if temporal else 0))
     hs, errs, nu_eff, steps_l, walls = [], [], [], [], []
     for n in o.resolutions:
         h = TG_LENGTH / n
@@ -123,11 +172,12 @@ def run(o: Options) -> dict:
                           "L_m": TG_LENGTH, "t_end_s": t_end, "advection": o.advection}}
     # the LBM's dt is tied to tau (diffusive scaling), so only the other solvers get the
     # temporal study
-    if solver != "lbm" and not o.resolutions_only:
+    if temporal:
         dts, terrs = [], []
         for m in o.temporal_steps:
             dt = t_end / m
-            u, exact, semi, *_ = _tg_run(solver, o.temporal_n, dt, t_end, collision, extra)
+            u, exact, semi, *_ = _tg_run(solver, o.temporal_n, dt, t_end, collision, extra,
+                                         f"{solver} n={o.temporal_n} dt=t_end/{m}")
             dts.append(dt)
             terrs.append(_rel(u, semi))
         tpair, tfit = observed_orders(dts, terrs)
@@ -141,4 +191,4 @@ summary = convergence_summary
 figure = convergence_figure
 
 CASE = Case("taylor-green", "decaying Taylor-Green vortex on a periodic box: spatial (and, FFT, "
-            "temporal) order, effective viscosity", Options, run, summary, figure)
+            "temporal) order, effective viscosity", Options, run, summary, figure, check)
