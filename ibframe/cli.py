@@ -319,6 +319,8 @@ def _cmd_bench(args) -> int:
         _check_writable(Path(json_arg), "--json")
     res = bench.run(opts)
     print(json_text(res))
+    if res.get("warning"):
+        print(f"warning: {res['warning']}", file=sys.stderr)
     if json_arg:
         p = Path(json_arg)
         _write_json(res, p)

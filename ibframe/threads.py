@@ -1,15 +1,16 @@
 """Thread counts that survive a busy machine.
 
-Why this exists (measured on the 2-core development machine, 2026-12-16, with one busy-loop
-process beside the run): numba's OpenMP layer (GNU libgomp) splits every parallel loop into one
-static chunk per thread and ends it at a barrier, so a loop takes as long as its slowest
-thread. When another process occupies a core, one of our threads waits for its share of that
-core (the scheduler's time slice is milliseconds) while its partner spins at the barrier: the
-Poiseuille demo (20 x 54 nodes, 0.05 ms per step) took 31.7 s on 2 threads against 2.4 s on
-one; ``bench fftns --size 256`` 9.4 ms per step against 3.3 ms (FFTW's pool has the same
-barrier). A passive wait policy (``OMP_WAIT_POLICY=passive``) only halves the loss (7.3 s) and
-slows the unloaded small runs by 1.7x (threads must be woken for every loop); the work-queue
-layer is no better (10.2 s). The cure is not to ask for a core that is not free.
+Why this exists (measured on the 2-core development machine, 2026-12-16,
+``validation/threads_busy_machine.py``): numba's OpenMP layer (GNU libgomp) splits every
+parallel loop into one static chunk per thread and ends it at a barrier, so a loop takes as long
+as its slowest thread. When other processes occupy the cores, one of our threads waits for its
+share of a core (the scheduler's time slice is milliseconds) while its partner spins at the
+barrier. Beside two busy-loop processes the Poiseuille demo (20 x 54 nodes, 0.05 ms per step)
+took 221-354 s on 2 threads against 2.4 s on one; beside one, 3.2-4.1 s against 1.6 s, and
+``bench fftns --size 256`` 9.4 ms per step against 3.3 ms (FFTW's pool has the same barrier). A
+passive wait policy (``OMP_WAIT_POLICY=passive``) only shrinks the loss and slows the unloaded
+small runs by 1.7x (threads must be woken for every loop); the work-queue layer is no better.
+The cure is not to ask for a core that is not free.
 
 So ``machine.threads = 0`` (the default) means *automatic*: the run starts with as many threads
 as cores left free by other processes (measured over 0.1 s from the system's and this process's
