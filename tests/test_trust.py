@@ -505,3 +505,38 @@ def test_an_interrupted_validation_says_how_to_rerun_it_and_leaves_nothing(tmp_p
         f"--no-progress --json {tmp_path / 'p.json'}")
     assert "Traceback" not in err
     assert not list(tmp_path.rglob("*.ckpt.h5")) and not (tmp_path / "p.json").exists()
+
+
+def test_readme_figures_match_the_example_files():
+    """What the README says of each example file is what the file holds: the demo's 50 um
+    channel at 1100 1/s and its outputs; the 40 % scene's size, grid, shear rate, cell counts,
+    steps and dt; the Scenes section's sample values."""
+    from ibframe.scene import load_scene, steps_of
+    text = " ".join((ROOT / "README.md").read_text().split())
+    demo = load_scene(ROOT / "examples" / "poiseuille.toml")
+    assert demo.domain.width == pytest.approx(50e-6) and demo.flow.wall_shear_rate == 1100
+    assert "writes `results/poiseuille.h5` and `results/poiseuille_profile.png`" in text
+    m = re.search(r"`examples/whole_blood_40.toml` is the seed's 40 % scene \((\d+) x (\d+) um, "
+                  r"h = 1/(\d+) um, (\d+) 1/s\): it packs (\d+) red cells and (\d+) platelets and "
+                  r"runs ([\d,]+) steps at dt = ([\d.e-]+) s", text)
+    assert m, "the README's sentence on whole_blood_40.toml changed: update this test"
+    W, L, inv_h, rate, n_rbc, n_plt, steps, dt = m.groups()
+    wb = load_scene(ROOT / "examples" / "whole_blood_40.toml")
+    assert (wb.domain.width, wb.domain.length) == (pytest.approx(float(W) * 1e-6),
+                                                   pytest.approx(float(L) * 1e-6))
+    assert wb.domain.h == pytest.approx(1e-6 / float(inv_h))
+    assert wb.flow.wall_shear_rate == float(rate) and wb.packing.platelets == int(n_plt)
+    assert wb.time.dt == pytest.approx(float(dt))
+    assert steps_of(wb)[0] == int(steps.replace(",", ""))
+    sim = ibframe.build(wb)
+    kinds = [c.kind for c in sim.scene.cells]
+    assert kinds.count("rbc") == int(n_rbc) and kinds.count("platelet") == int(n_plt)
+    # the Scenes section's sample: the demo's values where it shows the same keys
+    sample = re.search(r"```toml\n(name = \"poiseuille\".*?)```", (ROOT / "README.md").read_text(),
+                       re.S).group(1)
+    import tomllib
+    raw = tomllib.loads(sample)
+    for section in ("domain", "fluid", "flow", "time"):
+        for key, value in raw[section].items():
+            got = getattr(getattr(load_scene(raw), section), key)
+            assert got == getattr(getattr(demo, section), key), (section, key, value)
