@@ -154,6 +154,15 @@ def clear_swmr_mark(path) -> bool:
     return True
 
 
+def being_written(path) -> "int | None":
+    """The process id of a live run writing ``path`` now (the file carries the "open for
+    writing" mark and its writer is alive on this host), else None."""
+    sb = _superblock(path) if Path(path).is_file() else None
+    if sb is None or sb[0][11] == 0:
+        return None
+    return _writer_alive(path)
+
+
 def _writer_alive(path) -> "int | None":
     """The process id of the run that is writing ``path`` if it is still alive on this host."""
     import socket

@@ -381,6 +381,12 @@ class Simulation:
                   and h5_path.exists() and self.solver.step_count > 0):
                 writer = OutputWriter.reopen(h5_path, self._output[1])   # a run in slices
             else:
+                from .io import being_written
+                pid = being_written(h5_path)
+                if pid is not None:
+                    raise SimulationError(
+                        f"output file {str(h5_path)!r} is being written by another run "
+                        f"(process {pid}); give this run another output.name or --output")
                 for old in self.previous_outputs(directory):   # no mismatched pair is left
                     try:
                         old.unlink()

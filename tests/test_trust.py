@@ -274,6 +274,12 @@ def test_a_second_process_reads_the_frames_of_a_run_while_it_writes(tmp_path):
         assert rc == 0, err
         assert len(list((tmp_path / "fig").glob("live_speed_t*.png"))) >= 2
         assert p.poll() is None          # the run was still going
+        # a second run into the same file is refused, and the first one's file is kept
+        second = ibframe.build(make_scene("couette", name="live", machine={"threads": 1}))
+        with pytest.raises(ibframe.SimulationError, match=r"is being written by another run "
+                           rf"\(process {p.pid}\); give this run another output.name"):
+            second.run(progress=False, directory=out)
+        assert h5.exists() and p.poll() is None
     finally:
         p.kill()
         p.wait()
