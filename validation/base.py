@@ -501,8 +501,10 @@ def sim_steps(sim, duration: "float | None" = None, until: "float | None" = None
 
 
 def scene_steps(scene) -> int:
-    """Steps of a whole run of ``scene`` (time.duration / time.dt, rounded up, at least one)."""
-    return max(1, int(math.ceil(scene.time.duration / scene.time.dt - 1e-9)))
+    """Steps of a whole run of ``scene`` (time.duration / time.dt, rounded up, at least one:
+    :func:`ibframe.scene.steps_of`)."""
+    from ibframe.scene import steps_of
+    return steps_of(scene)[0]
 
 
 def run_sim(sim, label: "str | None" = None, **run_kwargs):
