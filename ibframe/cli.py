@@ -45,13 +45,17 @@ def _header(sim, scene, args) -> None:
         ck = sim.check_checkpoint(args.restart)    # a one-line error before any work
         line += f", continuing from step {ck['step']} (t = {ck['t']:.6g} s)"
     if not whole:
-        line += (f" (time.duration = {d:.6g} s is {d / dt:.6g} steps: the run ends at the next "
+        line += (f" (time.duration = {d:.6g} s is {d / dt:.10g} steps: the run ends at the next "
                  "whole step)")
     print(line)
     if not args.restart:
         frames, size = sim.output_estimate()
         out = sim._output_paths(args.output)[0]
         print(f"ibframe: output: {frames} frames, about {_size(size)}, in {out.parent}")
+        interval = scene.output.interval
+        if interval is not None and interval < dt:
+            print(f"warning: output.interval = {interval:.4g} s is shorter than time.dt = "
+                  f"{dt:.4g} s: a frame is written every step", file=sys.stderr)
         free = None
         try:
             probe = out.parent if out.parent.exists() else Path(".")
@@ -64,8 +68,9 @@ def _header(sim, scene, args) -> None:
             print(f"warning: the output will be about {_size(size)} ({frames} frames), {what}; "
                   "raise output.interval or drop fields (output.fields) to write less",
                   file=sys.stderr)
+        from .io import being_written
         old = sim.previous_outputs(args.output)
-        if old:
+        if old and being_written(out) is None:      # else run() refuses, replacing nothing
             print(f"ibframe: replacing the {len(old)} file(s) an earlier run of "
                   f"'{sim._stem()}' left in {out.parent}", file=sys.stderr)
 
@@ -76,6 +81,11 @@ def _cmd_run(args) -> int:
 
     import warnings
 
+    if args.output is not None and not args.output.strip():
+        raise IbframeError("--output '': give a folder (e.g. --output results)")
+    if args.restart and args.output is None:
+        # a checkpoint lies beside its run's output: continue there
+        args.output = str(Path(args.restart).parent)
     overrides = list(args.set or [])
     if args.threads is not None:
         overrides.append(f"machine.threads={args.threads}")
@@ -123,7 +133,8 @@ def _cmd_run(args) -> int:
         print(f"ibframe: wrote {res.profile_png}")
     if res.checkpoint is not None:
         print(f"ibframe: end state in {res.checkpoint} (to extend the run: ibframe run "
-              f"{args.scene} --restart {res.checkpoint} --set time.duration='...')")
+              f"{args.scene} --restart {res.checkpoint} --set time.duration='...'; its output "
+              "folder is the checkpoint's)")
     return 0
 
 
@@ -282,6 +293,10 @@ def _cmd_validate(args) -> int:
         _check_writable(json_path, "--json")
     if png_arg:
         _check_writable(Path(png_arg), "--png")
+        if Path(png_arg).suffix.lower() != ".png":
+            raise IbframeError(f"--png {png_arg!r}: must name a .png file")
+        if json_path is not None and Path(png_arg).resolve() == json_path.resolve():
+            raise IbframeError(f"--png {png_arg!r}: the same file as --json")
     rerun = _rerun_validate(args)
     from .simulation import Interrupted
     try:

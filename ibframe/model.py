@@ -47,6 +47,9 @@ class Model:
     """
 
     def __init__(self, scene: Scene, structures: "StructureSet | None" = None):
+        if not isinstance(scene, Scene):
+            raise TypeError(f"Model(scene): scene must be a Scene (ibframe.load_scene(...)), "
+                            f"got {type(scene).__name__}")
         self.scene = scene
         from .threads import cores
         if scene.machine.threads > cores():
@@ -58,6 +61,8 @@ class Model:
             raise SceneError(f"domain.y_boundary = 'walls': the solver '{scene.solver}' has no "
                              "walls; use y_boundary = 'periodic' or another solver")
         self.solver = solver_cls.from_scene(scene)
+        from .scene import check_step_count
+        check_step_count(scene)
         self.warnings = list(self.solver.warnings())
         if self.solver.numba_threads is not None:
             set_threads(self.solver.numba_threads)

@@ -205,12 +205,16 @@ def _reason(exc: BaseException) -> str:
 
 
 def _h5open(path: Path):
-    """Open for reading, in SWMR mode when the file allows it (a run being written)."""
+    """Open for reading: plainly when no run is writing the file (so that HDF5 checks it is
+    whole: a truncated copy is refused), in SWMR mode when a run is writing it (or was killed
+    while it did)."""
     import h5py
     try:
-        return h5py.File(path, "r", swmr=True)
-    except Exception:
         return h5py.File(path, "r")
+    except OSError as exc:
+        if "truncated" in str(exc):
+            raise
+        return h5py.File(path, "r", swmr=True)
 
 
 def open_run(h5_path):
@@ -234,7 +238,7 @@ def open_run(h5_path):
         raise _err(f"{str(p)!r} is not an HDF5 file (give the .h5 file an ibframe run wrote)")
     try:
         f = _h5open(p)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
         why = _reason(exc)
         if "truncated" in why:
             raise _err(f"{str(p)!r} is a truncated HDF5 file (shorter than its header says: an "
@@ -245,6 +249,10 @@ def open_run(h5_path):
         raise _err(f"{str(p)!r} is a damaged HDF5 file and cannot be opened ({why})") from None
     try:
         info = _inspect(f, p)
+    except RuntimeError as exc:     # h5py's reading of a damaged object header or heap
+        f.close()
+        raise _err(f"{str(p)!r} is a damaged HDF5 file and cannot be read "
+                   f"({_reason(exc)})") from None
     except BaseException:
         f.close()
         raise
@@ -867,16 +875,34 @@ def add_plot_arguments(parser) -> None:
                         "--vmin/--vmax; write --range=-5,5 for a negative bottom)")
     parser.add_argument("--gif", action="store_true",
                         help="also write an animation of the frames, <stem>_<field>.gif")
-    parser.add_argument("--fps", type=int, default=8, help="GIF frames per second (default 8)")
-    parser.add_argument("--every", type=int, default=1, metavar="N",
-                        help="GIF: every N-th frame (default 1: all)")
+    parser.add_argument("--fps", type=_bounded_int("--fps", 1, 60), default=8,
+                        help="GIF frames per second, 1..60 (default 8)")
+    parser.add_argument("--every", type=_bounded_int("--every", 1, 10 ** 6), default=1,
+                        metavar="N", help="GIF: every N-th frame (default 1: all)")
     parser.add_argument("--series", action="store_true",
                         help="also draw the per-cell diagnostics against time, <stem>_cells.png "
                         "(axis ratio, inclination, centroid y, tank-treading phase)")
     parser.add_argument("--format", dest="fmt", default="png", choices=list(_FORMATS),
                         help="file format of the snapshots and the series (default png)")
-    parser.add_argument("--dpi", type=int, default=150,
-                        help="resolution of raster output (default 150)")
+    parser.add_argument("--dpi", type=_bounded_int("--dpi", 30, 1200), default=150,
+                        help="resolution of raster output, 30..1200 dots per inch (default 150)")
+
+
+def _bounded_int(name: str, lo: int, hi: int):
+    """An argparse type: a whole number in [lo, hi], else a one-line error naming the range."""
+    import argparse
+
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number from {lo} to "
+                                             f"{hi}")
+        return v
+    parse.__name__ = name
+    return parse
 
 
 def _number(name: str, text, unit: str) -> float:

@@ -528,7 +528,8 @@ def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, .
 
     Parameters
     ----------
-    source : path to a TOML file, or a dict with the same structure.
+    source : path to a TOML file, a dict with the same structure, or a Scene (returned as it
+        is, or re-validated with the overrides and solver).
     overrides : ``"section.key=value"`` strings applied after reading (the CLI's ``--set``);
         the value is read as TOML when it parses (``2``, ``"1 um"``, ``true``), else as a string.
     solver : if given, replaces the scene's ``solver`` (the CLI's ``--solver``).
@@ -540,10 +541,20 @@ def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, .
     SceneError
         One line naming the key, the value and what is allowed.
     """
+    if isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides):
+        raise SceneError(f"overrides: must be a list of 'section.key=value' strings, got "
+                         f"{overrides!r}")
+    if isinstance(source, Scene):
+        if not overrides and solver is None:
+            return source
+        source = scene_to_dict(source)
     if isinstance(source, dict):
         raw = _deep_copy(source)
-    else:
+    elif isinstance(source, (str, Path)):
         raw = read_scene_dict(source)
+    else:
+        raise SceneError(f"load_scene: source must be a path to a TOML file, a dict or a "
+                         f"Scene, got {type(source).__name__}")
     for assignment in overrides:
         _set_override(raw, assignment)
     if solver is not None:
@@ -667,11 +678,30 @@ def _check_grid_size(scene: Scene) -> None:
                              f"{support} (the support of ib.delta = '{scene.ib.delta}')")
 
 
+#: the most time steps one run may take (1e12 steps is years of wall time)
+MAX_STEPS = 10 ** 12
+
+
 def _check_time(scene: Scene) -> None:
     t = scene.time
     if t.duration < t.dt * (1 - 1e-9):
         raise SceneError(f"time.duration = {t.duration:.6g} s: shorter than one time step "
                          f"(time.dt = {t.dt:.6g} s); it must be >= time.dt")
+    fields = scene.output.fields
+    for f in fields:
+        if fields.count(f) > 1:
+            raise SceneError(f"output.fields: {f!r} is listed {fields.count(f)} times; list "
+                             "each field once")
+
+
+def check_step_count(scene: Scene) -> None:
+    """At most :data:`MAX_STEPS` steps in a run (checked when a model is built, after the
+    solver's own checks of dt)."""
+    t = scene.time
+    if t.duration / t.dt > MAX_STEPS:
+        raise SceneError(f"time.duration = {t.duration:.6g} s is {t.duration / t.dt:.3g} steps "
+                         f"of time.dt = {t.dt:.6g} s: must be at most {MAX_STEPS:.0e} steps "
+                         f"(time.duration <= {MAX_STEPS * t.dt:.3g} s)")
 
 
 def steps_of(scene: Scene, duration: "float | None" = None) -> tuple[int, float, bool]:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SceneError, SimulationError
+from .errors import IbframeError, SceneError, SimulationError
 from .model import Model
 from .registry import available_solvers
 from .scene import Scene, scene_from_dict, scene_to_json
@@ -136,8 +136,10 @@ class RunResult:
     checkpoint: "Path | None" = None
 
 
-class Interrupted(SimulationError):
-    """The run was stopped by SIGINT/SIGTERM after writing a checkpoint (``checkpoint``)."""
+class Interrupted(IbframeError):
+    """The run was stopped by SIGINT/SIGTERM after writing a checkpoint (``checkpoint``; None
+    for a run without output). Not a :class:`SimulationError`: code that takes a blow-up as a
+    result (a stability trial) must not take an interruption for one."""
 
     def __init__(self, message: str, checkpoint=None):
         super().__init__(message)
@@ -206,6 +208,9 @@ class Simulation:
         WallTimeInterval) during every later :meth:`run`, after the run's own work at that step
         (guard, frame, checkpoint), or AtEnd. Returns its name (default: func's name, made
         unique)."""
+        if not callable(func):
+            raise TypeError(f"add_callback: func must be callable (func(simulation)), got "
+                            f"{func!r}")
         if not isinstance(schedule, (IterationInterval, TimeInterval, WallTimeInterval, AtEnd)):
             raise TypeError("schedule must be an IterationInterval, TimeInterval, "
                             f"WallTimeInterval or AtEnd, got {schedule!r}")
@@ -302,28 +307,45 @@ class Simulation:
         self._wall_before = ck["wall_seconds"]
         return ck["frames"]
 
+    def _check_output_matches(self, h5_path: Path, restart, frames0: int) -> None:
+        """Refuse to append to an output file that is not the one the checkpoint's run wrote:
+        it must hold the checkpoint's first ``frames0`` frames, the last of them at or before
+        the checkpoint's step, and be of the same scene."""
+        import h5py
+
+        from .checkpoint import load_checkpoint
+        ck = load_checkpoint(restart)
+        why = None
+        try:
+            with h5py.File(h5_path, "r", swmr=True) as f:
+                steps = f["frames/step"][...]
+                theirs = f.attrs.get("scene", "")
+        except (OSError, KeyError) as exc:
+            why = f"it cannot be read as a run ({exc})"
+        if why is None:
+            if len(steps) < frames0:
+                why = (f"it has {len(steps)} frames, the checkpoint's run had written "
+                       f"{frames0}")
+            elif frames0 and steps[frames0 - 1] > ck["step"]:
+                why = (f"its frame {frames0 - 1} is at step {int(steps[frames0 - 1])}, after "
+                       f"the checkpoint's step {ck['step']}")
+            elif theirs and _scene_core(theirs) != _scene_core(ck["scene"]):
+                why = "it is of another scene"
+        if why is not None:
+            raise SceneError(f"--restart {str(restart)!r}: the output file {str(h5_path)!r} is "
+                             f"not the one this checkpoint's run wrote ({why}); give --output "
+                             "the folder of that run")
+
     def check_checkpoint(self, path) -> dict:
         """The checkpoint at ``path`` (:func:`ibframe.checkpoint.load_checkpoint`) if this
         simulation can continue from it: the same scene but for its output, machine and
         checkpoint tables and a duration that may have grown; else a one-line SceneError."""
         from .checkpoint import load_checkpoint
         ck = load_checkpoint(path)
-        mine, theirs = json.loads(scene_to_json(self.scene)), json.loads(ck["scene"])
         if ck["solver"] != self.scene.solver:
             raise SceneError(f"--restart {str(path)!r}: the checkpoint is of a run on the "
                              f"'{ck['solver']}' solver, this scene runs on '{self.scene.solver}'")
-        try:            # a checkpoint written before a scene key was added: fill its default
-            theirs = json.loads(scene_to_json(scene_from_dict(theirs)))
-        except SceneError:
-            pass
-        for d in (mine, theirs):
-            for k in ("output", "machine", "checkpoint"):
-                d.pop(k, None)
-            d.get("time", {}).pop("duration", None)   # a longer duration extends the run
-            # only the chosen solver's table matters (older files list every solver's)
-            for name in available_solvers():
-                if name != d.get("solver"):
-                    d.pop(name, None)
+        mine, theirs = _scene_core(scene_to_json(self.scene)), _scene_core(ck["scene"])
         if mine != theirs:
             diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
             raise SceneError(f"--restart {str(path)!r}: the checkpoint is of a different scene "
@@ -355,8 +377,15 @@ class Simulation:
 
         if duration is not None and until is not None:
             raise ValueError("run(): give duration or until, not both")
+        for key, v in (("duration", duration), ("until", until)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                  or not math.isfinite(v)):
+                raise ValueError(f"run(): {key} must be a finite number of seconds, got {v!r}")
         if duration is not None and not duration > 0:
             raise ValueError(f"run(): duration must be > 0 s, got {duration!r}")
+        if until is not None and until < self.solver.t - 0.5 * self.solver.dt:
+            raise ValueError(f"run(): until = {until!r} s is before the current time "
+                             f"{self.solver.t:.6g} s")
         sc = self.scene
         dt = self.solver.dt
         frames0 = 0
@@ -375,6 +404,7 @@ class Simulation:
         if output:
             from .io import OutputWriter
             if restart is not None and h5_path.exists():
+                self._check_output_matches(h5_path, restart, frames0)
                 writer = OutputWriter.reopen(h5_path, frames0)
                 writer.set_attr("scene", scene_to_json(sc))      # its duration may have grown
             elif (self._output is not None and self._output[0] == h5_path
@@ -551,6 +581,24 @@ class Simulation:
                                             "analytic profile"} if sc.cells else {}))
             cbs.append(Callback(profile, AtEnd(), "profile"))
         return cbs
+
+
+def _scene_core(scene_json: str) -> dict:
+    """What of a saved scene (JSON) a restart must keep: all but its output, machine and
+    checkpoint tables, its duration (a longer one extends the run) and the tables of solvers it
+    does not use; defaults filled in for keys added since it was written."""
+    d = json.loads(scene_json)
+    try:
+        d = json.loads(scene_to_json(scene_from_dict(d)))
+    except SceneError:
+        pass
+    for k in ("output", "machine", "checkpoint"):
+        d.pop(k, None)
+    d.get("time", {}).pop("duration", None)
+    for name in available_solvers():
+        if name != d.get("solver"):
+            d.pop(name, None)
+    return d
 
 
 def build(scene: Scene, structures: "StructureSet | None" = None) -> Simulation:

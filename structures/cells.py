@@ -15,6 +15,21 @@ class CellError(SceneError):
     """A cell's set-up is impossible (message names the cell and the key)."""
 
 
+#: the most markers one cell may have (a marker spacing typed in metres instead of h would
+#: otherwise build an outline of millions of markers)
+MAX_MARKERS_PER_CELL = 100_000
+
+
+def _perimeter(c) -> float:
+    """The rest outline's length [m] of scene cell ``c``, before any outline is built: pi D for
+    a red cell (its biconcave outline is within 3 % of its circle) and a platelet, Ramanujan's
+    formula for an ellipse."""
+    if c.kind == "ellipse" and c.axes is not None:
+        a, b = c.axes
+        return math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
+    return math.pi * (c.diameter or (8e-6 if c.kind == "rbc" else 2e-6))
+
+
 def _label(i, c):
     return (f"cells[{i}] ({c.kind} at ({c.center[0] * 1e6:.4g}, {c.center[1] * 1e6:.4g}) um)")
 
@@ -47,6 +62,13 @@ def cell_params(scene, h: float) -> list[CellParams]:
             raise CellError(f"{_label(i, c)}: cells[{i}].{missing}")
         if c.kind == "ellipse" and c.axes is None:
             raise CellError(f"{_label(i, c)}: cells[{i}].axes: an ellipse needs its semi-axes")
+        n = _perimeter(c) / (c.marker_spacing * h)
+        if n > MAX_MARKERS_PER_CELL or n < 8:
+            hi = _perimeter(c) / (8 * h)
+            lo = _perimeter(c) / (MAX_MARKERS_PER_CELL * h)
+            raise CellError(f"{_label(i, c)}: cells[{i}].marker_spacing = {c.marker_spacing:g} "
+                            f"(in units of h) gives {n:.3g} markers on its outline: must be "
+                            f"from {lo:.3g} to {hi:.3g} (8 to {MAX_MARKERS_PER_CELL} markers)")
         out.append(CellParams(kind=c.kind, center=tuple(c.center), spacing=c.marker_spacing * h,
                               angle=math.radians(c.angle_deg), diameter=c.diameter,
                               axes=tuple(c.axes) if c.axes else None, **d))

@@ -48,6 +48,21 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
     wall_gap = max(h if pk.gap is None else pk.gap, 0.5 * h)
     rbc = _outline("rbc", 0.5 * h, None)
     n_rbc = int(round(pk.hematocrit * Lx * width / abs(signed_area(rbc))))
+    if pk.hematocrit > 0 and n_rbc == 0:
+        import warnings
+
+        from ibframe.errors import IbframeWarning
+        warnings.warn(f"packing.hematocrit = {pk.hematocrit:g} rounds to 0 red cells in this "
+                      f"{Lx * 1e6:.4g} x {width * 1e6:.4g} um domain (one red cell is "
+                      f"{abs(signed_area(rbc)) / (Lx * width):.3g} of it); none are packed",
+                      IbframeWarning, stacklevel=2)
+    if walls and 2 * wall_gap >= width:
+        raise SceneError(f"packing.gap = {wall_gap * 1e6:.4g} um: a cell must stay that far "
+                        f"from both walls, which leaves no room in the {width * 1e6:.4g} um "
+                        f"channel; packing.gap must be < {width * 1e6 / 2:.4g} um")
+    if gap >= min(Lx, width):
+        raise SceneError(f"packing.gap = {gap * 1e6:.4g} um: not smaller than the domain "
+                        f"({Lx * 1e6:.4g} x {width * 1e6:.4g} um)")
     todo = [("rbc", None, rbc)] * n_rbc
     if pk.platelets:
         todo += [("platelet", pk.platelet_diameter,

@@ -546,3 +546,106 @@ def test_readme_figures_match_the_example_files():
         for key, value in raw[section].items():
             got = getattr(getattr(load_scene(raw), section), key)
             assert got == getattr(getattr(demo, section), key), (section, key, value)
+
+
+def test_an_interruption_is_not_a_blow_up():
+    """A stability trial counts a SimulationError as 'unstable': Ctrl-C must not be one."""
+    from ibframe.errors import IbframeError, SimulationError
+    from ibframe.simulation import Interrupted
+    assert issubclass(Interrupted, IbframeError) and not issubclass(Interrupted, SimulationError)
+
+
+def test_an_interrupted_stability_bisection_stops_and_writes_nothing(tmp_path):
+    """Ctrl-C during `validate stiff-membrane` (whose trials take blow-ups as results) exits
+    130 with the rerun line and no JSON, not a wrong limit with exit 0."""
+    import signal
+    p = subprocess.Popen([sys.executable, "-m", "ibframe.cli", "validate", "stiff-membrane",
+                          "--steps", "8000", "--no-progress", "--json", str(tmp_path / "s.json")],
+                         cwd=tmp_path,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    time.sleep(5.0)
+    assert p.poll() is None
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, (out, err)
+    assert "rerun it with: ibframe validate stiff-membrane --steps 8000" in err
+    assert not (tmp_path / "s.json").exists() and "limit" not in out
+
+
+def test_restart_continues_in_the_checkpoints_folder_and_refuses_another_runs_file(tmp_path):
+    """Without --output a restart appends to the run beside its checkpoint; given a folder
+    whose file is another run's (here: a shorter run of the same scene), it refuses."""
+    path = _write_toml(tmp_path / "s.toml", scene_dict("couette", output={"interval": "5e-6 s"}))
+    rc, _, err = cli(["run", str(path), "--no-progress", "--output", str(tmp_path / "a")])
+    assert rc == 0, err
+    ck = tmp_path / "a" / "c_step0000000200.ckpt.h5"
+    rc, _, err = cli(["run", str(path), "--no-progress", "--output", str(tmp_path / "b"),
+                      "--set", "time.duration='5e-6 s'"])
+    assert rc == 0, err
+    rc, _, err = cli(["run", str(path), "--no-progress", "--restart", str(ck), "--output",
+                      str(tmp_path / "b"), "--set", "time.duration='3e-5 s'"])
+    assert rc == 2 and "is not the one this checkpoint's run wrote (it has 2 frames, the " \
+        "checkpoint's run had written 5)" in err
+    rc, _, err = cli(["run", str(path), "--no-progress", "--restart", str(ck), "--set",
+                      "time.duration='3e-5 s'"], cwd=tmp_path / "b")
+    assert rc == 0, err
+    with h5py.File(tmp_path / "a" / "c.h5") as f:
+        assert len(f["frames/time"]) == 7
+    assert not (tmp_path / "b" / "results").exists()
+
+
+def test_python_api_wrong_types_name_the_argument():
+    from ibframe.scene import load_scene
+    sc = make_scene("couette")
+    with pytest.raises(TypeError, match=r"Model\(scene\): scene must be a Scene"):
+        ibframe.Model("couette.toml")
+    with pytest.raises(ibframe.SceneError, match="source must be a path to a TOML file, a dict "
+                       "or a Scene, got int"):
+        load_scene(42)
+    with pytest.raises(ibframe.SceneError, match="overrides: must be a list of"):
+        load_scene(sc, overrides="time.dt=3")
+    assert load_scene(sc) is sc
+    assert load_scene(sc, overrides=["time.duration='1e-5 s'"]).time.duration == 1e-5
+    sim = ibframe.build(sc)
+    for bad in (float("nan"), float("inf"), "1 ms"):
+        with pytest.raises(ValueError, match="until must be a finite number of seconds"):
+            sim.run(until=bad, output=False, progress=False)
+    with pytest.raises(TypeError, match="func must be callable"):
+        sim.add_callback(5, ibframe.simulation.IterationInterval(1))
+
+
+def test_a_hematocrit_that_rounds_to_no_cell_is_warned_about():
+    sc = ibframe.load_scene(scene_dict("channel", packing={"hematocrit": 0.001}))
+    with pytest.warns(IbframeWarning, match=r"packing.hematocrit = 0.001 rounds to 0 red cells"):
+        ibframe.build(sc)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--png", "x.txt"], "error: validate poiseuille: --png 'x.txt': must name a .png file"),
+    (["--png", "x.png", "--json", "x.png"], "--png 'x.png': the same file as --json"),
+])
+def test_validate_figure_paths_are_checked_before_any_work(extra, message, tmp_path):
+    rc, _, err = cli(["validate", "poiseuille", "--resolutions", "8,16", "--no-progress"]
+                     + extra, cwd=tmp_path)
+    assert rc == 2 and message.split("error: validate poiseuille: ")[-1] in err
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("extra, allowed", [(["--dpi", "100000"], "from 30 to 1200"),
+                                            (["--fps", "0"], "from 1 to 60")])
+def test_plot_numbers_have_bounds(finished_run, extra, allowed, tmp_path):
+    _, out, _ = finished_run
+    rc, _, err = cli(["plot", str(out / "c.h5"), "--output", str(tmp_path / "f")] + extra)
+    assert rc == 2 and allowed in err and err.count("\n") == 1
+    assert not (tmp_path / "f").exists()
+
+
+@pytest.mark.parametrize("cut", [5000, 20000, 60000])
+def test_plot_refuses_a_truncated_run_file(finished_run, cut, tmp_path):
+    _, out, _ = finished_run
+    t = tmp_path / "t.h5"
+    t.write_bytes((out / "c.h5").read_bytes()[:cut])
+    rc, _, err = cli(["plot", str(t), "--output", str(tmp_path / "f")])
+    assert rc == 2 and err.count("\n") == 1 and ("truncated" in err or "damaged" in err), err
+    assert not (tmp_path / "f").exists()
