@@ -256,7 +256,8 @@ class Simulation:
     def output_estimate(self, duration: "float | None" = None) -> tuple[int, int]:
         """(frames, bytes) a run of ``duration`` [s] from now (default: to scene.time.duration)
         will write: the HDF5 frames (fields, and markers and cell diagnostics with cells) plus
-        one checkpoint (the solver's state)."""
+        the checkpoints kept on disk at the end (the solver's state each: up to checkpoint.keep,
+        the end state's included)."""
         sc, dt = self.scene, self.solver.dt
         now = self.solver.step_count
         end = (now + max(1, int(math.ceil(duration / dt - 1e-9))) if duration is not None
@@ -272,7 +273,11 @@ class Simulation:
         if self.cells is not None:
             per += self.cells.n_markers * 16 + n_cells * 9 * 8
         state = sum(v.nbytes for v in self.solver.state().values() if hasattr(v, "nbytes"))
-        return int(frames), int(frames * per + state + self.structures.X.nbytes * 2)
+        state += self.structures.X.nbytes * 2
+        ck = sc.checkpoint
+        scheduled = (end - now) // max(1, int(round(ck.interval / dt))) if ck.interval else 0
+        kept = min(ck.keep, 1 + int(scheduled))      # the newest `keep`, the end one included
+        return int(frames), int(frames * per + kept * state)
 
     def _write(self, writer, fld) -> None:
         writer.write_frame(self.solver.t, self.solver.step_count, fld)
