@@ -255,6 +255,9 @@ def _app_and_options(group: str, args, name, command: str, what: str, usage: str
     """(the case / benchmark, its validated options, the --json and --png values), or None when
     only a list or help was asked for (printed here)."""
     if args.list:
+        if name is not None or args.options:
+            extra = " ".join([name or ""] + list(args.options)).strip()
+            raise IbframeError(f"{command} --list takes nothing else (got {extra!r})")
         _print_list(group)
         return None
     app = _lookup_app(group, name, command, what)

@@ -459,7 +459,18 @@ def _format_validation_error(exc: ValidationError, prefix: tuple = ()) -> str:
     shown = json.dumps(inp) if isinstance(inp, (str, int, float, bool)) else repr(inp)
     if isinstance(inp, dict):
         shown = "{...}"
-    return f"{loc} = {shown}: {err['msg']}"
+    msg = err["msg"]
+    if typ in ("tuple_type", "list_type"):
+        msg = ("must be an array of tables: write each cell as its own [[cells]] table"
+               if loc == "cells" else "must be a list, e.g. [\"a\", \"b\"] (a TOML array)")
+    elif typ in ("too_long", "too_short"):
+        n = (err.get("ctx") or {}).get("max_length" if typ == "too_long" else "min_length")
+        msg = f"must have {n} items" + (", e.g. [\"10 um\", \"5 um\"] (x, y)"
+                                         if parts[-1] in ("center", "axes", "initial_axes",
+                                                          "body_force") else "")
+    elif typ in ("dataclass_type", "model_type", "dict_type"):
+        msg = f"must be a table of keys ([{loc}] in the scene file)"
+    return f"{loc} = {shown}: {msg}"
 
 
 def _other_solver_hint(section: str, key: str) -> "str | None":
