@@ -177,6 +177,7 @@ class Simulation:
         self._wall_before = 0.0      # wall seconds of the earlier legs (restarts, slices)
         self._leg_t0 = None          # perf_counter at the start of the current leg
         self._last_checkpoint = None
+        self._restored = None        # step and scene of the checkpoint restore() loaded
         self._profile_png = None
 
     # -- the model's parts -----------------------------------------------------------------
@@ -253,6 +254,15 @@ class Simulation:
             found += sorted(p for p in d.glob(pattern) if p.is_file())
         return found
 
+    def end_step(self, duration: "float | None" = None, until: "float | None" = None) -> int:
+        """The step a :meth:`run` with these arguments ends at: ``duration`` [s] from now, or
+        ``until`` [s] (default: scene.time.duration), each rounded up to a whole step."""
+        dt = self.solver.dt
+        if duration is not None:
+            return self.solver.step_count + max(1, int(math.ceil(duration / dt - 1e-9)))
+        end = self.scene.time.duration if until is None else until
+        return max(1, int(math.ceil(end / dt - 1e-9)))
+
     def output_estimate(self, duration: "float | None" = None) -> tuple[int, int]:
         """(frames, bytes) a run of ``duration`` [s] from now (default: to scene.time.duration)
         will write: the HDF5 frames (fields, and markers and cell diagnostics with cells) plus
@@ -260,8 +270,7 @@ class Simulation:
         the end state's included)."""
         sc, dt = self.scene, self.solver.dt
         now = self.solver.step_count
-        end = (now + max(1, int(math.ceil(duration / dt - 1e-9))) if duration is not None
-               else max(1, int(math.ceil(sc.time.duration / dt - 1e-9))))
+        end = self.end_step(duration)
         interval = sc.output.interval if sc.output.interval is not None else sc.time.duration / 10
         k = max(1, int(round(interval / dt)))
         frames = (end // k - now // k) + (1 if now == 0 else 0) + (0 if end % k == 0 else 1)
@@ -310,6 +319,7 @@ class Simulation:
         except ValueError as exc:
             raise SceneError(f"--restart {str(path)!r}: {exc}") from None
         self._wall_before = ck["wall_seconds"]
+        self._restored = {"step": ck["step"], "scene": ck["scene"]}
         return ck["frames"]
 
     def _check_output_matches(self, h5_path: Path, restart, frames0: int) -> None:
@@ -318,8 +328,7 @@ class Simulation:
         the checkpoint's step, and be of the same scene."""
         import h5py
 
-        from .checkpoint import load_checkpoint
-        ck = load_checkpoint(restart)
+        ck = self._restored              # what restore() read of the checkpoint
         why = None
         try:
             with h5py.File(h5_path, "r", swmr=True) as f:
@@ -380,6 +389,8 @@ class Simulation:
         import signal
         import threading
 
+        import numba
+
         if duration is not None and until is not None:
             raise ValueError("run(): give duration or until, not both")
         for key, v in (("duration", duration), ("until", until)):
@@ -397,12 +408,7 @@ class Simulation:
         if restart is not None:
             frames0 = self.restore(restart)
         start = self.solver.step_count
-        if duration is not None:
-            n_total = start + max(1, int(math.ceil(duration / dt - 1e-9)))
-        else:
-            end = sc.time.duration if until is None else until
-            n_total = max(1, int(math.ceil(end / dt - 1e-9)))
-        n_steps = max(0, n_total - start)
+        n_steps = max(0, self.end_step(duration, until) - start)
         h5_path, png_path = self._output_paths(directory)
         g = self.solver.ib_grid
         writer = None
@@ -522,7 +528,7 @@ class Simulation:
                          report=self.solver.report(), profile_error=err,
                          structures=struct_reports, stopped=self._stop_reason,
                          wall_seconds_total=self._wall_before,
-                         threads=int(__import__("numba").get_num_threads()),
+                         threads=int(numba.get_num_threads()),
                          thread_changes=tuple(governor.changes) if governor else (),
                          checkpoint=self._last_checkpoint if output else None)
 

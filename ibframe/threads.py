@@ -119,16 +119,11 @@ class ThreadGovernor:
         self.meter = LoadMeter()
         self.changes: list = []
 
-    def decide(self, other: float, current: int) -> int:
-        """The new thread count for ``other`` busy cores. Our own spinning threads are counted
-        as ours, so a count that is right stays right."""
-        return free_cores(other, self.total)
-
     def __call__(self, sim) -> None:
         import numba
         other = self.meter.other_cores()
         current = int(numba.get_num_threads())
-        new = self.decide(other, current)
+        new = free_cores(other, self.total)    # our own (spinning) threads count as ours
         if new != current:
             set_numba_threads(new)
             self.changes.append((int(sim.solver.step_count), new, round(other, 2)))

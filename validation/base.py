@@ -493,11 +493,7 @@ def plan_steps(steps: int) -> None:
 def sim_steps(sim, duration: "float | None" = None, until: "float | None" = None) -> int:
     """The steps ``sim.run(duration=..., until=...)`` will take: the rule of
     :meth:`ibframe.simulation.Simulation.run` (rounded up to whole steps, at least one)."""
-    dt = sim.solver.dt
-    if duration is not None:
-        return max(1, int(math.ceil(duration / dt - 1e-9)))
-    end = sim.scene.time.duration if until is None else until
-    return max(0, max(1, int(math.ceil(end / dt - 1e-9))) - sim.solver.step_count)
+    return max(0, sim.end_step(duration, until) - sim.solver.step_count)
 
 
 def scene_steps(scene) -> int:
