@@ -138,6 +138,14 @@ def _cmd_run(args) -> int:
     return 0
 
 
+class BareFlag(str):
+    """The value of a flag written without one (``--quick``): a switch reads it as true, any
+    other option answers '--name needs a value' (``validation.base.parse_options``)."""
+
+
+BARE_FLAG = BareFlag("true")
+
+
 def _flag_values(tokens, where: str) -> dict:
     """``--name value`` / ``--name=value`` pairs -> {name: value}, '-' in a name read as '_';
     ``-h`` / ``--help`` -> {'help': True}, ``--list`` -> {'list': True}. Errors are one line starting with ``where``."""
@@ -156,9 +164,10 @@ def _flag_values(tokens, where: str) -> dict:
         i += 1
         if not eq:
             if i >= len(tokens) or tokens[i].startswith("--"):
-                raise IbframeError(f"{where}: --{name} needs a value")
-            value = tokens[i]
-            i += 1
+                value = BARE_FLAG      # a switch written alone; any other option refuses it
+            else:
+                value = tokens[i]
+                i += 1
         key = name.replace("-", "_")
         if key in out:
             raise IbframeError(f"{where}: --{name} is given twice")

@@ -84,6 +84,8 @@ class DeltaKernel:
     citation : literature source with equation number.
     scalar_phi : ``phi(r)`` of one float (module docstring); numba-compilable.
     weights : ``weights(t) -> support floats`` (module docstring); numba-compilable.
+    membrane_dt_factor : the explicit-IB limit with stiff membranes, relative to the 4-point
+        kernels' (measured; :meth:`ibframe.model.Model.membrane_dt_limit` multiplies by it).
     """
 
     name: str
@@ -92,6 +94,7 @@ class DeltaKernel:
     citation: str
     scalar_phi: ScalarPhi = field(repr=False)
     weights: Weights = field(repr=False)
+    membrane_dt_factor: float = 1.0
 
     @property
     def half_width(self) -> float:
@@ -152,13 +155,15 @@ def register_delta(
     citation: str,
     weights: "Weights | None" = None,
     description: "str | None" = None,
+    membrane_dt_factor: float = 1.0,
 ) -> Callable[[ScalarPhi], ScalarPhi]:
     """Decorator registering the scalar ``phi(r)`` of a kernel (module docstring).
 
     ``phi`` takes one float (grid spacings, any sign) and returns a float, zero for
     ``|r| >= support / 2``, written with :mod:`math` so that numba can compile it. ``weights``:
     the whole stencil from one offset (module docstring); default ``phi`` node by node.
-    ``description`` defaults to the first line of ``phi``'s docstring. Raises ``ValueError`` for a
+    ``description`` defaults to the first line of ``phi``'s docstring. ``membrane_dt_factor``:
+    its explicit-IB limit with stiff membranes relative to the 4-point kernels'. Raises ``ValueError`` for a
     duplicate name or an invalid support. Returns ``phi`` unchanged.
     """
     if not isinstance(support, (int, np.integer)) or not 1 <= support <= MAX_SUPPORT:
@@ -176,7 +181,8 @@ def register_delta(
         w = (_weights_from_phi(phi_j, support) if weights is None
              else _jitable(weights, "always"))
         DELTA_KERNELS[name] = DeltaKernel(name=name, support=support, description=desc,
-                                          citation=citation, scalar_phi=phi_j, weights=w)
+                                          citation=citation, scalar_phi=phi_j, weights=w,
+                                          membrane_dt_factor=float(membrane_dt_factor))
         return phi
 
     return deco
@@ -310,6 +316,11 @@ def _weights_roma3(t):
     citation="Roma, Peskin & Berger 1999, An adaptive version of the immersed boundary "
     "method, J. Comput. Phys. 153, 509-534 (3-point delta function)",
     weights=_weights_roma3,
+    # measured 2026-12-18 (2000-step bisection trials, stiff platelets S and EB x1000 at
+    # h = 0.25 um, LBM): 7.2e-9 s (ellipse) and 9.1e-9 s (circle) against 2.4e-8 s for cosine4
+    # and peskin4; FFT solver, circle: 3.4e-8 s against 6.7e-8 s for cosine4 (0.5): the
+    # narrower kernel couples a marker to less fluid. The smaller ratio is kept.
+    membrane_dt_factor=0.3,
 )
 def _phi_roma3(r):
     """Roma-Peskin-Berger 3-point kernel (zeroth/first moments, sum phi^2 = 1/2).

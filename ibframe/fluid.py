@@ -162,8 +162,9 @@ class FluidSolver(abc.ABC):
         return {}
 
     def membrane_dt_coefficient(self, scheme: str) -> "float | None":
-        """c in the largest stable dt = c mu h / E of an explicit IB step with elastic membranes
-        of linearised stiffness E (measured per solver and IB ``scheme``; None if unknown). The
+        """c in the largest stable dt = c sqrt(rho h^3 / E) of an explicit IB step with elastic
+        membranes of stiffness E [N/m] (the inertial limit: the fluid's mass rho h^2 in a grid
+        cell against a spring E; measured per solver and IB ``scheme``, None if unknown). The
         structures turn it into a dt (:meth:`ibframe.structure.Structure.stable_dt`)."""
         return None
 

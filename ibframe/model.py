@@ -11,6 +11,7 @@ here.
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings as _warnings
 
 import numpy as np
@@ -148,13 +149,17 @@ class Model:
 
     def membrane_dt_limit(self) -> "tuple[float, str] | None":
         """(estimated largest stable dt [s] of the explicit IB step, the body that sets it):
-        dt_max = c mu h / E, c measured per solver and scheme
+        dt_max = c sqrt(rho h^3 / E), c measured per solver and scheme (times the delta kernel's
+        ``membrane_dt_factor``)
         (:meth:`ibframe.fluid.FluidSolver.membrane_dt_coefficient`), E from the structures
         (:meth:`ibframe.structure.Structure.stable_dt`); None when either is unknown."""
         c = self.solver.membrane_dt_coefficient(self.scene.ib.scheme)
         if c is None:
             return None
-        return self.structures.stable_dt(c * self.scene.fluid.viscosity * self.solver.ib_grid.h)
+        from .delta import get_delta
+        h = self.solver.ib_grid.h
+        c *= get_delta(self.scene.ib.delta).membrane_dt_factor
+        return self.structures.stable_dt(c * math.sqrt(self.scene.fluid.density * h ** 3))
 
     def _membrane_dt_warnings(self) -> list[str]:
         lim = self.membrane_dt_limit()

@@ -63,9 +63,9 @@ class Structure:
 
     def stable_dt(self, scale: float) -> "tuple[float, int] | None":
         """(estimated largest stable dt [s] of an explicit IB step, the body that sets it), given
-        the fluid solver's ``scale = c mu h`` [N s / m] (c from
-        :meth:`ibframe.fluid.FluidSolver.membrane_dt_coefficient`: dt_max = c mu h / E with E the
-        body's linearised stretching stiffness [N/m]); None if the structure sets no limit."""
+        the fluid solver's ``scale = c sqrt(rho h^3)`` [s sqrt(N/m)] (c from
+        :meth:`ibframe.fluid.FluidSolver.membrane_dt_coefficient`: dt_max = c sqrt(rho h^3 / E)
+        with E the body's stiffest mode's stiffness [N/m]); None if the structure sets no limit."""
         return None
 
     def report(self, X: np.ndarray, t: float, U: "np.ndarray | None") -> dict:

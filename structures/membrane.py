@@ -26,6 +26,9 @@ RBC_DEFAULTS = dict(tension_law="skalak", shear_modulus=6e-3 * DYN_PER_CM,
 PLATELET_DEFAULTS = dict(tension_law="hookean", stiffness=1e-1 * DYN_PER_CM,
                          bending_modulus=2e-11 * DYN_CM)
 
+#: named red-cell moduli: 'seed' is Crowl & Fogelson's Table I as written (every rbc's default)
+RBC_PRESETS = {"seed": dict(RBC_DEFAULTS)}
+
 
 @dataclasses.dataclass(frozen=True)
 class TensionLaw:
@@ -206,12 +209,15 @@ class MembraneSet(Structure):
         return np.array([TENSION_LAWS[c.tension_law].stiffness(c) for c in self.cells])
 
     def stable_dt(self, scale: float) -> "tuple[float, int] | None":
-        """dt_max = c mu h / E of the stiffest cell (``scale`` = c mu h)."""
+        """dt_max = c sqrt(rho h^3 / E) of the stiffest cell (``scale`` = c sqrt(rho h^3), E
+        from :meth:`stiffness`: the tension's alone; the bending modulus is left out, since the
+        measured c held within 1.85-2.7 (LBM) and 7.6-8.9 (FFT) for red cells and platelets
+        whose bending term EB pi^2 / ds^2 ranged from 1e-4 to 6 times E)."""
         if not len(self.cells):
             return None
         E = self.stiffness()
         i = int(np.argmax(E))
-        return (scale / E[i], i) if E[i] > 0 else None
+        return (scale / math.sqrt(E[i]), i) if E[i] > 0 else None
 
     @property
     def n_markers(self) -> int:

@@ -104,13 +104,20 @@ def test_schemes_run_on_every_solver_and_conserve_momentum_balance(solver, schem
 
 def test_seed_dt_with_seed_rbc_warns_with_the_measured_limit():
     """The seed's RBC (K = 5e2 dyn/cm) at h = 1/7 um: explicit IB is stable only below
-    c mu h / E (c = 37.5 for the LBM with the explicit scheme, measured by
-    `ibframe validate stiff-membrane`); dt = 2e-8 s is 6.2x over, and the framework says so."""
+    c sqrt(rho h^3 / E) (c = 1.85 for the LBM with the explicit scheme: the smallest measured
+    over red cells and platelets, ``solvers.lbm.solver.MEMBRANE_DT_COEFFICIENT``); dt = 2e-8 s
+    is 9.0x over that estimate, and the framework says so."""
+    import math
+
     from validation.cases.stiff_membrane import stiff_scene
-    with pytest.warns(ibframe.errors.IbframeWarning, match=r"cells\[0\] \(rbc\).*by 6.2x"):
+    with pytest.warns(ibframe.errors.IbframeWarning, match=r"cells\[0\] \(rbc\).*by 9x"):
         sim = ibframe.build(ibframe.load_scene(stiff_scene("lbm", "explicit", 2e-8, 10)))
     dt_max, who = sim.membrane_dt_limit()
-    assert dt_max == pytest.approx(3.22e-9, rel=0.01) and who == "cells[0] (rbc)"
+    E = 2 * (6e-6 + 2 * 0.5)
+    expected = 1.85 * math.sqrt(sim.scene.fluid.density * (1e-6 / 7) ** 3 / E)
+    assert dt_max == pytest.approx(expected, rel=1e-6) and who == "cells[0] (rbc)"
+    # the stiff-membrane case measured 3.22e-9 s (2000-step trials): the estimate is below it
+    assert 0.6 < dt_max / 3.22e-9 < 1.0
 
 
 @pytest.mark.parametrize("factor,stable", [(0.8, True), (1.5, False)])

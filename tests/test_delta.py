@@ -120,7 +120,8 @@ def test_delta_kernel_is_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         k.support = 6  # type: ignore[misc]
     assert [f.name for f in dataclasses.fields(DeltaKernel)] == [
-        "name", "support", "description", "citation", "scalar_phi", "weights"]
+        "name", "support", "description", "citation", "scalar_phi", "weights",
+        "membrane_dt_factor"]
 
 
 def test_metadata(kernel):

@@ -353,12 +353,16 @@ def test_a_thin_cell_is_warned_about():
 # the README's commands
 # --------------------------------------------------------------------------------------------
 
-def readme_commands() -> list:
-    """Every ``ibframe ...`` command line of the README's shell blocks (comments stripped)."""
+def readme_commands(long: bool = True) -> list:
+    """Every ``ibframe ...`` command line of the README's shell blocks (comments stripped);
+    ``long=False`` leaves out the lines whose comment starts with ``long:`` (runs of tens of
+    minutes that the slow suite does not repeat; their measured time is in that comment)."""
     text = (ROOT / "README.md").read_text()
     cmds = []
     for block in re.findall(r"```bash\n(.*?)```", text, re.S):
         for line in block.splitlines():
+            if not long and "# long:" in line:
+                continue
             line = line.split("  #")[0].strip()
             for part in line.split("&&"):
                 part = part.strip()
@@ -399,10 +403,11 @@ def test_readme_command_parses(cmd, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cmd", [c for c in readme_commands()
+@pytest.mark.parametrize("cmd", [c for c in readme_commands(long=False)
                                  if c.startswith("ibframe validate")])
 def test_readme_validate_command_runs(cmd, tmp_path):
-    """Each README validation command runs to its end (the JSON is written under tmp_path)."""
+    """Each README validation command runs to its end (the JSON is written under tmp_path),
+    except those marked ``# long:`` (each is parsed by the fast test above)."""
     argv = shlex.split(cmd)[1:]
     if "--json" in argv:
         i = argv.index("--json")

@@ -92,7 +92,43 @@ ERRORS = [
     (["validate", "platelet-shear", "--dt", "0"], "--dt must be > 0 s"),
     (["validate", "platelet-shear", "--t-end", "1e-9"], "--t-end must be >= --dt"),
     (["validate", "platelet-shear", "--solver", "fftns", "--dt", "1e-4", "--t-end", "1e-3"],
-     "--dt must be <= 9.59e-05 s"),
+     "--dt must be <= 9.06e-07 s"),
+    # the single red cell, its stiffness sweep and regime map, the kernels' mobility
+    (["validate", "rbc-shear", "--points", "5"], "--points must be a whole number >= 10 and <= 200"),
+    (["validate", "rbc-shear", "--t-end", "0"], "--t-end must be > 0 s"),
+    (["validate", "rbc-shear", "--t-end", "1e-9"], "is shorter than one time step"),
+    (["validate", "rbc-shear", "--dt", "-1"], "--dt must be > 0 s"),
+    (["validate", "rbc-shear", "--dt", "1e-6"],
+     "--dt 1e-06 s is above the estimated explicit-IB limit of the cell"),
+    (["validate", "rbc-shear", "--shear-rate", "2e5"], "--shear-rate must be a number > 0 and <= 100000"),
+    (["validate", "rbc-shear", "--confinement", "1"], "--confinement must be a number >= 1.5"),
+    (["validate", "rbc-shear", "--area-modulus", "0"], "--area-modulus must be a number > 0"),
+    (["validate", "rbc-shear", "--shear-modulus", "-1"], "--shear-modulus must be a number > 0"),
+    (["validate", "rbc-shear", "--bending-modulus", "-1"], "--bending-modulus must be a number >= 0"),
+    (["validate", "rbc-shear", "--marker-spacing", "0"], "--marker-spacing must be a number > 0 and <= 2"),
+    (["validate", "rbc-shear", "--angle-deg", "100"], "--angle-deg must be a number >= -90 and <= 90"),
+    (["validate", "rbc-shear", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "rbc-shear", "--t-end"], "--t-end needs a value"),
+    (["validate", "rbc-stiffness", "--area-moduli", "500"], "at least two area moduli to compare"),
+    (["validate", "rbc-stiffness", "--area-moduli", "0,1"], "numbers > 0 dyn/cm"),
+    (["validate", "rbc-stiffness", "--marker-spacings", "0"], "--marker-spacings must be comma-separated numbers > 0"),
+    (["validate", "rbc-stiffness", "--spacing-modulus", "0"], "--spacing-modulus must be a number > 0"),
+    (["validate", "rbc-stiffness", "--points", "5"], "--points must be a whole number >= 10"),
+    (["validate", "rbc-stiffness", "--t-end", "0"], "--t-end must be > 0 s"),
+    (["validate", "rbc-stiffness", "--shear-rate", "-1"], "--shear-rate must be a number > 0"),
+    (["validate", "rbc-stiffness", "--stability-steps", "10"], "--stability-steps must be a whole number >= 100"),
+    (["validate", "rbc-stiffness", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "rbc-regimes", "--bending-moduli", "0"], "numbers > 0 dyn cm"),
+    (["validate", "rbc-regimes", "--shear-rates", "0"], "numbers > 0 1/s"),
+    (["validate", "rbc-regimes", "--strain", "0"], "--strain must be a number > 0"),
+    (["validate", "rbc-regimes", "--points", "3"], "--points must be a whole number >= 10"),
+    (["validate", "rbc-regimes", "--area-modulus", "0"], "--area-modulus must be a number > 0"),
+    (["validate", "rbc-regimes", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "kernel-mobility", "--stiffness", "0"], "--stiffness must be comma-separated numbers > 0"),
+    (["validate", "kernel-mobility", "--offsets", "-1"], "--offsets must be comma-separated numbers >= 0"),
+    (["validate", "kernel-mobility", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "kernel-mobility", "--kernels", "x,cosine4"],
+     "--kernels must be comma-separated delta kernels from: cosine4"),
     # benchmarks: sizes, threads, steps, blocks
     (["bench", "lbm", "--size", "-4"], "--size must be a whole number >= 3, got '-4'"),
     (["bench", "lbm", "--size", "2"], "--size must be a whole number >= 3"),
@@ -143,7 +179,8 @@ def test_every_flag_of_every_case_and_benchmark_has_an_error_in_the_table():
 
     from ibframe.registry import BENCHMARKS, CASES, available, lookup
     words = {"solver", "fluid", "collision", "precision", "schemes", "advection",
-             "resolutions_only", "with_force"}
+             "resolutions_only", "with_force", "quick", "preset", "delta", "kernels",
+             "measure_stability"}
     for group, command in ((CASES, "validate"), (BENCHMARKS, "bench")):
         for name in available(group):
             flags = {f.name for f in dataclasses.fields(lookup(group, name).options)} - words

@@ -255,8 +255,14 @@ _TRUE = {"true", "yes", "on", "1"}
 _FALSE = {"false", "no", "off", "0"}
 
 
+def _is_switch(annotation) -> bool:
+    meta = getattr(annotation, "__metadata__", ())
+    return any(getattr(getattr(m, "func", None), "switch", False) for m in meta)
+
+
 def Switch():
-    """A yes/no value: ``true``/``false`` (also yes/no, on/off, 1/0) or a Python bool."""
+    """A yes/no value: ``true``/``false`` (also yes/no, on/off, 1/0) or a Python bool; on the
+    command line the flag alone (``--quick``) means true."""
 
     def _v(v):
         if isinstance(v, bool):
@@ -267,6 +273,8 @@ def Switch():
         if s in _FALSE:
             return False
         _fail("true or false")
+
+    _v.switch = True
 
     return Annotated[bool, BeforeValidator(_v)]
 
@@ -328,11 +336,19 @@ def _shown(v) -> str:
 
 def parse_options(cls, values: Mapping[str, Any], kind: str = "case"):
     """``cls(**values)``, with an unknown name or a bad value raised as one OptionError line."""
+    from ibframe.cli import BareFlag
+
     names = field_names(cls)
     for k in values:
         if k not in names:
             raise OptionError(f"{flag(k)} is not an option of this {kind} (it takes: "
                               f"{', '.join(flag(n) for n in names) or 'none'})")
+    import typing
+    hints = typing.get_type_hints(cls, include_extras=True)
+    switches = {n for n in names if _is_switch(hints.get(n))}
+    for k, v in values.items():
+        if isinstance(v, BareFlag) and k not in switches:
+            raise OptionError(f"{flag(k)} needs a value")
     try:
         return cls(**values)
     except ValidationError as exc:

@@ -88,3 +88,203 @@ def plot_tether_stability(result: dict, path) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_cell_shear(result: dict, path) -> list:
+    """A single cell in shear (the case rbc-shear, like Crowl & Fogelson 2010, Fig. 5): the
+    outline at the end, the tracked marker's path over the last averaged period and the
+    disturbance velocity (the flow minus the imposed shear) as arrows, all in um (PNG at
+    ``path``); and beside it (``*_series.png``) the inclination, the axis ratio and the tracked
+    marker's phase against time in ms."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    fig, ax = plt.subplots(figsize=(5.5, 5.0), dpi=120)
+    f = result["field"]
+    x, y = np.asarray(f["x"]) * 1e6, np.asarray(f["y"]) * 1e6
+    du, dv = np.asarray(f["du"]) * 1e3, np.asarray(f["dv"]) * 1e3
+    cx, cy = np.mean(result["outline_m"][0]) * 1e6, np.mean(result["outline_m"][1]) * 1e6
+    half = 1.1 * 8.0
+    sel_x = np.abs(x - cx) < 2 * half
+    sel_y = np.abs(y - cy) < 2 * half
+    q = ax.quiver(x[sel_x][None, :], y[sel_y][:, None], du[np.ix_(sel_y, sel_x)],
+                  dv[np.ix_(sel_y, sel_x)], color="0.55", width=0.003)
+    ax.quiverkey(q, 0.8, 1.02, float(np.nanmax(np.hypot(du, dv))) / 2 or 1.0,
+                 f"{float(np.nanmax(np.hypot(du, dv))) / 2:.2g} mm/s", labelpos="E",
+                 fontproperties={"size": 7})
+    ox, oy = np.asarray(result["outline_m"][0]) * 1e6, np.asarray(result["outline_m"][1]) * 1e6
+    ax.fill(ox, oy, color="tab:red", alpha=0.25, lw=0)
+    ax.plot(np.append(ox, ox[0]), np.append(oy, oy[0]), color="tab:red", lw=1.5)
+    px, py = (np.asarray(v) * 1e6 for v in result["marker_path_m"])
+    ax.plot(px, py, color="k", lw=0.8, ls=":", label="tracked marker")
+    ax.plot(px[-1:], py[-1:], "ko", ms=3)
+    ax.set_xlim(cx - 1.6 * half, cx + 1.6 * half)
+    ax.set_ylim(cy - 1.6 * half, cy + 1.6 * half)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [µm]")
+    ax.set_ylabel("y [µm]")
+    inc = result.get("inclination_deg")
+    title = (f"{result['solver']}: {result['regime']}"
+             + (f", {inc:.1f}°, {result['axis_ratio']:.2f} : 1" if inc is not None else "")
+             + f"\nh = {result['h_m'] * 1e6:.3g} µm, {result['shear_rate_1_s']:g} 1/s, "
+               f"t = {result['t_end_s'] * 1e3:.3g} ms; arrows: flow minus imposed shear")
+    ax.set_title(title, fontsize=8)
+    ax.legend(frameon=False, fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    out.append(path)
+
+    s = result["series"]
+    t = np.asarray(s["t"]) * 1e3
+    theta = np.unwrap(2 * np.asarray(s["inclination"])) / 2
+    psi = np.unwrap(np.asarray(s["marker_angle"])) - theta
+    fig, axs = plt.subplots(3, 1, figsize=(6.0, 6.5), dpi=120, sharex=True)
+    axs[0].plot(t, np.degrees(theta), lw=1)
+    axs[0].set_ylabel("inclination [°]")
+    axs[1].plot(t, s["axis_ratio"], lw=1, label="extents")
+    axs[1].plot(t, s["axis_ratio_moments"], lw=1, label="second moments")
+    axs[1].set_ylabel("axis ratio")
+    axs[1].legend(frameon=False, fontsize=7)
+    axs[2].plot(t, (psi - psi[0]) / (2 * np.pi), lw=1)
+    axs[2].set_ylabel("marker phase [turns]")
+    axs[2].set_xlabel("t [ms]")
+    for a in axs:
+        a.grid(alpha=0.3)
+        if result.get("window_s"):
+            w0, w1 = (v * 1e3 for v in result["window_s"])
+            a.axvspan(w0, w1, color="tab:green", alpha=0.08, lw=0)
+    for key, ref in result.get("references", {}).items():
+        axs[0].axhline(ref["inclination_deg"], color="0.5", lw=0.7, ls="--")
+        axs[1].axhline(ref["axis_ratio"], color="0.5", lw=0.7, ls="--")
+    axs[0].set_title(f"{result['solver']} h = {result['h_m'] * 1e6:.3g} µm: shaded, the whole "
+                     "periods averaged; dashed, the seed and Sui et al.", fontsize=8)
+    fig.tight_layout()
+    p2 = path.with_name(path.stem + "_series.png")
+    fig.savefig(p2)
+    plt.close(fig)
+    out.append(p2)
+    return out
+
+
+def plot_kernel_mobility(result: dict, path) -> Path:
+    """Rigid-body motion of stiff bodies per delta kernel (the case kernel-mobility): the
+    rotation ratio (turned angle over the rigid-body angle) against the stiffness factor, one
+    panel per shape, one line per kernel, the spread over the grid offsets as error bars; the
+    uniform-flow speed ratio in the title."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = result["summary"]
+    fig, axs = plt.subplots(1, 2, figsize=(9.0, 3.8), dpi=120)
+    for ax, shape in zip(axs, ("circle", "ellipse")):
+        for k in result["kernels"]:
+            rs = sorted((r for r in rows if r["kernel"] == k and r["shape"] == shape
+                         and r["flow"] == "shear" and r["mean_ratio"] is not None),
+                        key=lambda r: r["stiffness_factor"])
+            if not rs:
+                continue
+            x = [r["stiffness_factor"] for r in rs]
+            y = [r["mean_ratio"] for r in rs]
+            e = [r["spread"] / 2 for r in rs]
+            ax.errorbar(x, y, yerr=e, marker="o", capsize=3, label=k)
+        ax.axhline(1.0, color="k", lw=0.7, ls="--")
+        ax.set_xscale("log")
+        ax.set_xlabel("stiffness / the seed's platelet (S and E_B)")
+        ax.set_ylabel("turned angle / rigid-body angle")
+        ax.set_title({"circle": "circle (rigid: γ/2)",
+                      "ellipse": "ellipse 2:1 (rigid: Jeffery)"}[shape], fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(frameon=False, fontsize=8)
+    uni = [r for r in rows if r["flow"] == "uniform"]
+    fig.suptitle(f"{result['solver']}, h = {result['h_m'] * 1e6:.3g} µm, "
+                 f"{result['shear_rate_1_s']:g} 1/s; uniform flow, speed / U: "
+                 + ", ".join(f"{r['kernel']} {r['mean_ratio']:.5f}" for r in uni
+                             if r["mean_ratio"] is not None), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_rbc_stiffness(result: dict, path) -> Path:
+    """The single red cell against K/G (the case rbc-stiffness): inclination, axis ratio,
+    tank-treading period and the largest perimeter strain, each with the stiffest run's value
+    +-2 % shaded, and the largest stable dt (measured and estimated) against K/G."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    runs = sorted(result["runs"], key=lambda r: r["K_over_G"])
+    x = np.array([r["K_over_G"] for r in runs])
+    fig, axs = plt.subplots(1, 5, figsize=(16.0, 3.4), dpi=110)
+    panels = (("inclination_deg", "inclination [°]", 1.0),
+              ("axis_ratio", "axis ratio (extents)", 1.0),
+              ("tank_treading_period_s", "TT period [ms]", 1e3),
+              ("perimeter_drift", "largest perimeter strain [%]", 100.0))
+    stiff = max(runs, key=lambda r: r["K_over_G"])
+    tol = result.get("tolerance", 0.02)
+    for ax, (key, label, scale) in zip(axs, panels):
+        y = np.array([np.nan if r[key] is None else r[key] * scale for r in runs])
+        ax.semilogx(x, y, "o-")
+        if key != "perimeter_drift" and stiff[key] is not None:
+            v = stiff[key] * scale
+            ax.axhspan(v * (1 - tol), v * (1 + tol), color="tab:green", alpha=0.15, lw=0)
+        if key == "perimeter_drift":
+            ax.set_yscale("log")
+        ax.set_xlabel("K / G")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, which="both")
+    ax = axs[4]
+    st = [(r["K_over_G"], r["stability"]) for r in runs if r.get("stability")]
+    if st:
+        ax.loglog([s[0] for s in st], [s[1]["dt_max_s"] for s in st], "o-", label="measured")
+        ax.loglog([s[0] for s in st], [s[1]["estimate_s"] for s in st], "k--", lw=0.8,
+                  label="estimate c√(ρh³/E)")
+    ax.loglog(x, [r["dt_s"] for r in runs], "s:", ms=4, label="run dt")
+    ax.set_xlabel("K / G")
+    ax.set_ylabel("dt [s]")
+    ax.legend(frameon=False, fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    fig.suptitle(f"rbc-stiffness ({result['solver']}, {result['points']} points, "
+                 f"{result['shear_rate_1_s']:g} 1/s): shaded, the stiffest run ±{100 * tol:g} %",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_rbc_regimes(results: list, path) -> Path:
+    """The red cell's regime map (the case rbc-regimes): shear rate against the bending modulus
+    E_B on log axes, circles for tank-treading, crosses for tumbling, question marks where a run
+    could not tell; one colour per result (solver), each nudged sideways so both show; Sui et
+    al.'s transition as a dashed line."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(5.8, 4.2), dpi=120)
+    marks = {"tank-treading": "o", "tumbling": "x", "undetermined": "$?$"}
+    for j, res in enumerate(results):
+        nudge = 1.0 + 0.06 * (j - (len(results) - 1) / 2)
+        colour = f"C{j}"
+        for regime, m in marks.items():
+            rr = [r for r in res["runs"] if r["regime"] == regime]
+            if rr:
+                ax.scatter([r["bending_modulus_dyn_cm"] * nudge for r in rr],
+                           [r["shear_rate_1_s"] for r in rr], marker=m, s=60,
+                           facecolors="none" if m == "o" else colour, edgecolors=colour,
+                           label=f"{res['solver']}: {regime}")
+    ax.axvline(results[0].get("sui_transition_dyn_cm", 3e-11), color="k", ls="--", lw=0.8,
+               label="Sui et al. (3e-11 dyn cm)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("bending modulus E_B [dyn cm]")
+    ax.set_ylabel("shear rate [1/s]")
+    ax.set_title("one red cell in shear: tank-treading (o) or tumbling (x)", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(frameon=False, fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

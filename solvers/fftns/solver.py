@@ -41,9 +41,12 @@ from .options import FFTNSMachine, FFTNSOptions
 #: kappa = 1e8..1e11 N/m^3 and h = 1.56, 3.13 um; cosine4 kernel, markers at h/2, Stokes).
 TETHER_DT_COEFF = 3.26
 
-#: largest stable dt of explicit IB with membranes = c mu h / E (see the LBM solver), per IB
-#: scheme, measured by ``ibframe validate stiff-membrane --solver fftns``
-MEMBRANE_DT_COEFFICIENT = {"explicit": 111.9, "midpoint": 109.7}
+#: largest stable dt of explicit IB with membranes = c sqrt(rho h^3 / E) (see the LBM solver),
+#: per IB scheme. Explicit: the smallest c measured over the red cells (K = 4..500 dyn/cm,
+#: h = 0.2, 0.4 um: 7.69-8.86) and stiff platelets (x100, x1000: 7.57, 7.75), rounded down; the
+#: seed's platelet itself is stable only to c = 3.6, at 1e-6 s, where something other than its
+#: membrane sets the limit. Midpoint: times the stiff-membrane ratio 109.7 / 111.9.
+MEMBRANE_DT_COEFFICIENT = {"explicit": 7.5, "midpoint": 7.35}
 
 
 @dataclasses.dataclass(frozen=True)

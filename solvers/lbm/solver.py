@@ -25,9 +25,14 @@ from ibframe.scene import grid_shape
 from . import _kernels
 from .options import LBMOptions
 
-#: largest stable dt of explicit IB with membranes = c mu h / E, c per IB scheme, measured by
-#: ``ibframe validate stiff-membrane --solver lbm`` (Crowl & Fogelson's RBC, h = 1/7 um, 1100 1/s)
-MEMBRANE_DT_COEFFICIENT = {"explicit": 37.5, "midpoint": 44.2}
+#: largest stable dt of explicit IB with membranes = c sqrt(rho h^3 / E) (the inertial limit:
+#: the fluid mass rho h^2 of a grid cell against the membrane's stiffness E), c per IB scheme.
+#: Explicit: the smallest c measured (2000-step bisection trials, 2026-12-18) over the seed's
+#: red cell with K = 4, 20, 500 dyn/cm at h = 0.2 and 0.4 um (c = 1.85-2.66) and stiff platelets
+#: (S and EB x1..x1000, h = 0.25 um: 1.86-2.71); the h = 1/7 um figure of ``ibframe validate
+#: stiff-membrane`` is 2.6. Midpoint: the explicit value times the ratio the two schemes showed
+#: in stiff-membrane (44.2 / 37.5), not measured over the sweep.
+MEMBRANE_DT_COEFFICIENT = {"explicit": 1.85, "midpoint": 2.18}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -53,7 +53,7 @@ def _scene(o: Options, g: float) -> dict:
 def check(o: Options) -> None:
     """Refuse, before any work: a run shorter than one step; a shear rate whose walls move
     the LBM at a lattice Mach number above 0.3; a dt above the platelet's estimated explicit-IB
-    limit c mu h / E (the run would blow up); a scene the solver cannot build."""
+    limit c sqrt(rho h^3 / E) (the run would blow up); a scene the solver cannot build."""
     from ibframe.flow import drive_of
     from ibframe.scene import load_scene
 
@@ -75,7 +75,7 @@ def check(o: Options) -> None:
         limit = sim.membrane_dt_limit()
         if limit is not None and o.dt > limit[0]:
             raise OptionError(f"--dt {o.dt:g} s is above the estimated explicit-IB limit of "
-                              f"the platelet, {limit[0]:.3g} s (c mu h / E; the run would blow "
+                              f"the platelet, {limit[0]:.3g} s (c sqrt(rho h^3 / E); the run would blow "
                               f"up): --dt must be <= {limit[0]:.3g} s")
 
     check_scenes(((_scene(o, g), f"--shear-rates {g:g}") for g in o.shear_rates),

@@ -1,6 +1,7 @@
 """Stiff membranes: the largest stable dt of each IB time scheme with the red cell of Crowl &
 Fogelson 2010 (Table I: Skalak G = 6e-3 dyn/cm, area modulus K = 5e2 dyn/cm) in shear (1100 1/s)
-at the paper's h = 1/7 um, against the scale mu h / E, E = 2 (G + 2 K).
+at the paper's h = 1/7 um, against the inertial scale sqrt(rho h^3 / E) (the law the solvers'
+estimate uses) and the viscous one mu h / E, E = 2 (G + 2 K).
 
     ibframe validate stiff-membrane --solver lbm --json results/stiff_lbm.json
 """
@@ -87,20 +88,21 @@ def check(o: Options) -> None:
 
 def run(o: Options) -> dict:
     """Largest stable dt (bisection in log dt between 1e-12 s and Crowl & Fogelson's 2e-8 s) per
-    scheme, compared with mu h / E: mu the scene's viscosity, E the linearised stiffness of its
+    scheme, compared with sqrt(rho h^3 / E) and mu h / E: rho and mu the scene's, E the linearised stiffness of its
     cell (``MembraneSet.stiffness``: 2 (G + 2 K) for Table I's moduli); results keyed by the
     scheme's name."""
     solver, steps = o.solver, o.steps
     sim = _build(stiff_scene(solver, o.schemes[0], CF2010_DT, steps))
     E = float(sim.cells.stiffness()[0])
     scale = sim.scene.fluid.viscosity * CF2010_H / E
+    inertial = math.sqrt(sim.scene.fluid.density * CF2010_H ** 3 / E)
     rows = []
     plan_steps(len(o.schemes) * (1 + o.iterations) * steps)
     for scheme in o.schemes:
         a, b = LO, CF2010_DT
         if stiff_run_is_stable(solver, scheme, b, steps, label=f"{solver} {scheme} dt={b:.3g}"):
             rows.append({"scheme": scheme, "dt_max_s": b, "bracket": [b, None],
-                         "c": b / scale, "seed_dt_stable": True})
+                         "c": b / scale, "c_inertial": b / inertial, "seed_dt_stable": True})
             plan_steps(-o.iterations * steps)      # no bisection needed
             continue
         for _ in range(o.iterations):
@@ -111,16 +113,19 @@ def run(o: Options) -> dict:
             else:
                 b = mid
         rows.append({"scheme": scheme, "dt_max_s": a, "bracket": [a, b], "c": a / scale,
-                     "seed_dt_stable": False, "seed_dt_over_limit": CF2010_DT / a})
+                     "c_inertial": a / inertial, "seed_dt_stable": False,
+                     "seed_dt_over_limit": CF2010_DT / a})
     # the keys seed_dt_* name Crowl & Fogelson's dt (kept: the README and earlier outputs use them)
     return {"case": "stiff-membrane", "solver": solver, "h_m": CF2010_H, "seed_dt_s": CF2010_DT,
-            "E_N_m": E, "mu_h_over_E_s": scale, "steps_per_trial": steps, "results": rows,
-            "law": "dt_max = c mu h / E", "parameters": {"shear_rate_1_s": CF2010_SHEAR_RATE}}
+            "E_N_m": E, "mu_h_over_E_s": scale, "sqrt_rho_h3_over_E_s": inertial,
+            "steps_per_trial": steps, "results": rows,
+            "law": "dt_max = c_inertial sqrt(rho h^3 / E) (c: the same dt over mu h / E)", "parameters": {"shear_rate_1_s": CF2010_SHEAR_RATE}}
 
 
 def summary(result: dict) -> list[str]:
     return [f"  {result['solver']}, scheme {r['scheme']}: largest stable dt {r['dt_max_s']:.3g} s "
-            f"= {r['c']:.3g} mu h / E; Crowl & Fogelson's dt = 2e-8 s is "
+            f"= {r['c_inertial']:.3g} sqrt(rho h^3 / E) = {r['c']:.3g} mu h / E; Crowl & "
+            f"Fogelson's dt = 2e-8 s is "
             + ("stable" if r["seed_dt_stable"] else f"{r['seed_dt_over_limit']:.3g}x over the limit")
             for r in result["results"]]
 
@@ -130,4 +135,4 @@ def figure(result: dict, path) -> list:
 
 
 CASE = Case("stiff-membrane", "largest stable dt per IB scheme with Crowl & Fogelson's stiff "
-            "red cell at h = 1/7 um, against mu h / E", Options, run, summary, figure, check)
+            "red cell at h = 1/7 um, against sqrt(rho h^3 / E) and mu h / E", Options, run, summary, figure, check)

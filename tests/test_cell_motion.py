@@ -1,0 +1,95 @@
+"""How a single cell's time series are read (validation.cases._cell_motion), on series whose
+answer is known by construction, and the rigid-ellipse (Jeffery) angle against a numerical
+integration of its ODE."""
+import math
+
+import numpy as np
+import pytest
+
+from validation.cases import _cell_motion as cm
+from validation.cases import rbc_regimes
+from validation.cases.kernel_mobility import jeffery_angle
+
+
+def _series(t, theta, marker, area=None, perimeter=None):
+    n = len(t)
+    wrap = (theta + math.pi / 2) % math.pi - math.pi / 2      # an axis: (-pi/2, pi/2]
+    return {"t": t, "inclination": wrap, "marker_angle": (marker + math.pi) % (2 * math.pi)
+            - math.pi, "axis_ratio": 4 + 0.5 * np.sin(2 * math.pi * t / 0.01),
+            "axis_ratio_moments": np.full(n, 3.0),
+            "area": np.ones(n) if area is None else area,
+            "perimeter": np.ones(n) if perimeter is None else perimeter}
+
+
+def test_tank_treading_series_give_the_period_and_the_whole_period_mean():
+    """A membrane going round once every T = 10 ms (the marker's phase about the axis falling
+    at 2 pi / T) on an axis swinging as 17 deg + 4 deg sin(2 pi t / T + 0.3): tank-treading, the
+    period to 1e-4 (linear interpolation of 200 samples per period), the inclination's mean
+    over the whole periods to 0.01 deg (a window that is not whole periods would be off by up
+    to 4 deg / pi), the swing 8 deg, the axis ratio's whole-period mean 4."""
+    T = 0.01
+    t = np.linspace(0, 5.3 * T, 1061)
+    theta = np.radians(17 + 4 * np.sin(2 * math.pi * t / T + 0.3))
+    psi = -2 * math.pi * t / T + 0.7
+    a = cm.analyse(_series(t, theta, theta + psi))
+    assert a["regime"] == "tank-treading"
+    assert a["tank_treading_period_s"] == pytest.approx(T, rel=1e-4)
+    assert a["periods_averaged"] == 4
+    assert a["inclination_deg"] == pytest.approx(17.0, abs=0.01)
+    assert a["swing_deg"] == pytest.approx(8.0, abs=0.01)
+    assert a["axis_ratio"] == pytest.approx(4.0, abs=1e-3)
+    assert a["tumbling_period_s"] is None
+
+
+def test_tumbling_series_give_the_half_turn_period():
+    """An axis turning clockwise at a non-uniform Jeffery-like rate, a half-turn every 6 ms:
+    tumbling, the half-turn period to 1e-4, no inclination."""
+    T = 0.006
+    t = np.linspace(0, 4.2 * T, 2000)
+    phi = -math.pi * t / T
+    theta = np.arctan2(0.3 * np.sin(phi), np.cos(phi))
+    theta = np.unwrap(2 * theta) / 2
+    a = cm.analyse(_series(t, theta, theta + 0.2))
+    assert a["regime"] == "tumbling"
+    assert a["tumbling_period_s"] == pytest.approx(T, rel=1e-4)
+    assert a["inclination_deg"] is None and a["tank_treading_period_s"] is None
+
+
+def test_short_series_are_undetermined_and_drifts_are_the_largest():
+    """Less than one revolution and less than a quarter-turn: undetermined. The drifts are the
+    largest |A/A0 - 1| and |P/P0 - 1| over the run."""
+    t = np.linspace(0, 1e-3, 50)
+    area = 1 + 0.01 * np.sin(t / 1e-3 * 3)
+    per = 1 - 0.002 * t / 1e-3
+    a = cm.analyse(_series(t, np.full(50, 0.3), 0.3 - t / 1e-3, area, per))
+    assert a["regime"] == "undetermined"
+    assert a["area_drift"] == pytest.approx(np.max(np.abs(area - 1)), rel=1e-12)
+    assert a["perimeter_drift"] == pytest.approx(0.002, rel=1e-9)
+
+
+def test_regime_classification_of_the_map():
+    """rbc-regimes: a 100 deg clockwise turn is tumbling, a marker half-way round on a steady
+    axis tank-treading, a quarter of the way undetermined."""
+    t = np.linspace(0, 1, 200)
+    s = _series(t, np.radians(45 - 100 * t), np.zeros(200))
+    assert rbc_regimes.classify(s)["regime"] == "tumbling"
+    s = _series(t, np.full(200, 0.3), 0.3 - 1.05 * math.pi * t)
+    assert rbc_regimes.classify(s)["regime"] == "tank-treading"
+    s = _series(t, np.full(200, 0.3), 0.3 - 0.5 * math.pi * t)
+    c = rbc_regimes.classify(s)
+    assert c["regime"] == "undetermined" and c["phase_turns"] == pytest.approx(0.25, rel=1e-9)
+
+
+@pytest.mark.parametrize("theta0", [0.0, 0.4, -1.2])
+def test_jeffery_angle_matches_its_ode(theta0):
+    """2D Jeffery orbit d theta / dt = -g (a^2 sin^2 + b^2 cos^2) / (a^2 + b^2), integrated by
+    scipy to 1e-10, against the closed form over 1.5 periods (unwrapped), to 1e-7 rad."""
+    from scipy.integrate import solve_ivp
+    a, b, g = 1.5, 0.75, 1200.0
+    T = 2 * math.pi * (a * a + b * b) / (a * b * g)
+    ts = np.linspace(0, 1.5 * T, 40)
+    sol = solve_ivp(lambda t, th: -g * (a * a * np.sin(th) ** 2 + b * b * np.cos(th) ** 2)
+                    / (a * a + b * b), (0, ts[-1]), [theta0], t_eval=ts, rtol=1e-11,
+                    atol=1e-12)
+    closed = [jeffery_angle(theta0, t, a, b, g) for t in ts]
+    assert np.max(np.abs(np.asarray(closed) - sol.y[0])) < 1e-7

@@ -1,0 +1,193 @@
+"""How stiff is stiff enough: the single red cell in shear (``rbc-shear``) over a range of area
+moduli K (the seed's Table I has K = 5e2 dyn/cm, K/G = 8.3e4), with the largest stable dt of
+each beside it; then the marker spacing (h/2, the seed's rule, against h) at one K.
+
+    ibframe validate rbc-stiffness --solver lbm --json results/rbc_stiffness_lbm.json
+
+For each K: the inclination, axis ratio, tank-treading period and perimeter strain of the run,
+their differences from the stiffest run, and the largest stable dt measured by bisection (short
+trials, as ``stiff-membrane`` does) beside the estimate c sqrt(rho h^3 / E). The smallest K whose
+inclination, axis ratio and period are all within 2 % of the stiffest run's is the candidate for
+the 'reduced' preset (``structures.membrane.RBC_PRESETS``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+
+from ibframe.errors import IbframeWarning, SimulationError
+
+from ..base import Case, Integer, Reals, Real, SolverName, Switch, Threads, options, plan_steps
+from . import _cell_motion as cm
+from . import rbc_shear as rs
+
+#: the tolerance [relative] within which a softer cell counts as converged (the issue's 2 %)
+TOLERANCE = 0.02
+#: the quantities compared with the stiffest run
+COMPARED = ("inclination_deg", "axis_ratio", "tank_treading_period_s")
+
+
+@options
+class Options:
+    solver: SolverName() = "lbm"
+    """Fluid solver (a registered one: lbm, fftns). Default lbm."""
+    area_moduli: Reals(gt=0, unit="dyn/cm", example="500,100,20,4,0.8", at_least=2,
+                       purpose="area moduli to compare") = (500.0, 100.0, 20.0, 4.0, 0.8)
+    """Skalak K values [dyn/cm], written without the unit, at least two, each once: one run
+    each. Default 500,100,20,4,0.8 (K/G = 8.3e4 down to 133)."""
+    marker_spacings: Reals(gt=0, example="0.5,1") = (0.5, 1.0)
+    """Marker spacings (units of h) compared at --spacing-modulus; the first is the one the K
+    sweep uses. Default 0.5,1."""
+    spacing_modulus: Real(gt=0) = 20.0
+    """K [dyn/cm] of the marker-spacing runs. Default 20."""
+    points: Integer(ge=10, le=200) = 20
+    """Lattice points along the cell's axis (h = 8 um / points). Default 20 (rbc-shear
+    --quick)."""
+    t_end: rs._optional(rs.Time(gt=0)) = None
+    """Simulated time of each run. Default 60 ms (rbc-shear --quick)."""
+    shear_rate: Real(gt=0, le=1e5) = 1200.0
+    """Shear rate [1/s]. Default 1200."""
+    stability_steps: Integer(ge=100) = 2000
+    """Steps of each stability trial of the dt bisection. Default 2000."""
+    measure_stability: Switch() = True
+    """Measure each K's largest stable dt by bisection (8 trials). Default true."""
+    threads: Threads() = 0
+    """Threads (0: automatic). Default 0."""
+
+
+def _shear_options(o: Options, K: float, spacing: float) -> rs.Options:
+    return rs.Options(solver=o.solver, points=o.points, t_end=o.t_end or rs.QUICK["t_end"],
+                      shear_rate=o.shear_rate, area_modulus=K, marker_spacing=spacing,
+                      threads=o.threads)
+
+
+def largest_stable_dt(so: rs.Options, steps: int, iterations: int = 8) -> dict:
+    """Bisection in log dt between 1/30 and 3 times the estimate c sqrt(rho h^3 / E) with
+    ``steps``-step trials (stable: no guard trips and the area changes by less than 10 %)."""
+    from ibframe.scene import load_scene
+    from ibframe.simulation import build
+
+    from ..base import run_sim
+
+    s = rs.settings(so)
+    raw = rs.scene(so, s)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IbframeWarning)
+        est = build(load_scene(raw)).membrane_dt_limit()[0]
+
+    def stable(dt):
+        trial = cm.shear_scene("trial", so.solver, so.shear_rate, s["points"], so.confinement,
+                               steps * dt, dt, s["cell"], so.delta, so.threads)
+        trial.setdefault("ib", {})["guard_interval"] = 10
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IbframeWarning)
+            sim = build(load_scene(trial))
+        a0 = sim.cells.areas(sim.structures.X)[0]
+        try:
+            with np.errstate(all="ignore"):
+                run_sim(sim, f"stability dt={dt:.3g}")
+        except SimulationError:
+            return False
+        a1 = sim.cells.areas(sim.structures.X)[0]
+        return bool(np.isfinite(a1) and abs(a1 / a0 - 1) < 0.1)
+
+    a, b = est / 30, est * 3
+    for _ in range(iterations):
+        m = math.sqrt(a * b)
+        if stable(m):
+            a = m
+        else:
+            b = m
+    return {"dt_max_s": a, "bracket": [a, b], "estimate_s": est, "trial_steps": steps}
+
+
+def run(o: Options) -> dict:
+    rows, spacing_rows = [], []
+    Ks = sorted(o.area_moduli, reverse=True)
+    for K in Ks:
+        rows.append(_one(o, K, o.marker_spacings[0], stability=o.measure_stability))
+    ref = rows[0]
+    for r in rows:
+        r["relative_to_stiffest"] = {k: _rel(r[k], ref[k]) for k in COMPARED}
+        r["within_tolerance"] = all(v is not None and abs(v) <= TOLERANCE
+                                    for v in r["relative_to_stiffest"].values())
+    converged = [r for r in rows if r["within_tolerance"]]
+    softest = min(converged, key=lambda r: r["K_dyn_cm"]) if converged else None
+    for sp in o.marker_spacings:
+        spacing_rows.append(_one(o, o.spacing_modulus, sp, stability=False))
+    base = spacing_rows[0]
+    for r in spacing_rows:
+        r["relative_to_first"] = {k: _rel(r[k], base[k]) for k in COMPARED}
+    return {"case": "rbc-stiffness", "solver": o.solver, "points": o.points,
+            "shear_rate_1_s": o.shear_rate, "tolerance": TOLERANCE, "runs": rows,
+            "softest_within_tolerance_dyn_cm": softest["K_dyn_cm"] if softest else None,
+            "spacing_runs": spacing_rows, "spacing_modulus_dyn_cm": o.spacing_modulus}
+
+
+def _rel(a, b):
+    if a is None or b is None or b == 0:
+        return None
+    return (a - b) / abs(b)
+
+
+_KEEP = ("regime", "inclination_deg", "swing_deg", "axis_ratio", "axis_ratio_moments",
+         "tank_treading_period_s", "tumbling_period_s", "periods_averaged", "area_drift",
+         "perimeter_drift", "dt_s", "dt_rule", "steps", "t_end_s", "wall_seconds",
+         "simulated_ms_per_wall_hour", "n_markers", "marker_spacing", "h_m", "moduli",
+         "shear_rate_measured_1_s", "warnings")
+
+
+def _one(o: Options, K: float, spacing: float, stability: bool) -> dict:
+    so = _shear_options(o, K, spacing)
+    s = rs.settings(so)
+    raw = rs.scene(so, s)
+    from ibframe.scene import load_scene, steps_of
+    plan_steps(steps_of(load_scene(raw))[0])
+    sim, series, wall, warns = cm.run_cell(raw, f"{o.solver} K={K:g} s={spacing:g}",
+                                           1.0 / (cm.SAMPLES_PER_STRAIN * o.shear_rate))
+    full = rs.run_result(so, s, sim, series, wall, warns)
+    row = {k: full[k] for k in _KEEP}
+    row["K_dyn_cm"] = K
+    row["K_over_G"] = full["moduli"]["K_over_G"]
+    row["perimeter_strain_mean"] = float(np.mean(np.abs(series["perimeter"]
+                                                         / series["perimeter"][0] - 1)))
+    if stability:
+        row["stability"] = largest_stable_dt(so, o.stability_steps)
+    return row
+
+
+def summary(r: dict) -> list[str]:
+    lines = [f"  {r['solver']}, {r['points']} points, {r['shear_rate_1_s']:g} 1/s:"]
+    for x in r["runs"]:
+        rel = x["relative_to_stiffest"]
+        st = x.get("stability")
+        lines.append(
+            f"  K = {x['K_dyn_cm']:g} dyn/cm (K/G {x['K_over_G']:.3g}): {rs.describe(x)}; "
+            f"perimeter strain max {100 * x['perimeter_drift']:.3g} %; vs stiffest: "
+            + ", ".join(f"{k.split('_')[0]} {100 * v:+.2f} %" if v is not None else f"{k} -"
+                        for k, v in rel.items())
+            + (f"; stable dt {st['dt_max_s']:.3g} s (estimate {st['estimate_s']:.3g})"
+               if st else "") + f"; run dt {x['dt_s']:.3g} s, {x['wall_seconds']:.0f} s wall")
+    lines.append(f"  softest K within {100 * r['tolerance']:g} % of the stiffest: "
+                 f"{r['softest_within_tolerance_dyn_cm']} dyn/cm")
+    for x in r["spacing_runs"]:
+        rel = x["relative_to_first"]
+        lines.append(f"  marker spacing {x['marker_spacing']:g} h ({x['n_markers']} markers): "
+                     f"{rs.describe(x)}; vs first: "
+                     + ", ".join(f"{k.split('_')[0]} {100 * v:+.2f} %" if v is not None
+                                 else f"{k} -" for k, v in rel.items())
+                     + f"; {x['wall_seconds']:.0f} s wall")
+    return lines
+
+
+def figure(result: dict, path) -> list:
+    from ..plots import plot_rbc_stiffness
+    return [plot_rbc_stiffness(result, path)]
+
+
+CASE = Case("rbc-stiffness", "the single red cell over the area modulus K (and the marker "
+            "spacing): how the answer converges as K/G grows, beside each K's stable dt",
+            Options, run, summary, figure)
