@@ -34,7 +34,7 @@ def test_tank_treading_series_give_the_period_and_the_whole_period_mean():
     a = cm.analyse(_series(t, theta, theta + psi))
     assert a["regime"] == "tank-treading"
     assert a["tank_treading_period_s"] == pytest.approx(T, rel=1e-4)
-    assert a["periods_averaged"] == 4
+    assert a["periods_averaged"] == 3      # those after the first quarter (the transient)
     assert a["inclination_deg"] == pytest.approx(17.0, abs=0.01)
     assert a["swing_deg"] == pytest.approx(8.0, abs=0.01)
     assert a["axis_ratio"] == pytest.approx(4.0, abs=1e-3)

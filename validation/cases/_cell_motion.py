@@ -18,9 +18,10 @@ How a run is read (:func:`analyse`):
   **tank-treading** when, without that, the tracked marker has gone once round the cell
   (psi has fallen by 2 pi); otherwise the run is too short to say (**undetermined**);
 * the tank-treading period is the time psi takes to fall by 2 pi, averaged over the whole
-  revolutions after the first (the first holds the start-up transient); the tumbling period is
-  the time the axis takes to turn through 180 degrees (the cell looks the same again), averaged
-  likewise over the whole half-turns after the first;
+  revolutions that follow the start-up transient (the run's first quarter, :data:`TRANSIENT`;
+  when no whole revolution fits after it, the first one from the start); the tumbling period
+  is the time the axis takes to turn through 180 degrees (the cell looks the same again),
+  averaged likewise over whole half-turns;
 * the inclination and the axis ratios are time averages over those same whole periods (the
   biconcave rest shape makes the inclination swing within a period, so a window that is not a
   whole number of periods would bias them).
@@ -43,6 +44,10 @@ SAMPLES_PER_STRAIN = 20
 #: Crowl & Fogelson 2010's LBM relaxation time (BGK, h = 1/7 um, dt = 2e-8 s, nu = 1.2e-6
 #: m^2/s: tau = 1/2 + 3 nu dt / h^2 = 4.03); the cases' dt never takes the LBM above it
 SEED_TAU = 0.5 + 3 * NU * 2e-8 / (1e-6 / 7) ** 2
+#: the first quarter of a run is its start-up transient (the flow spins up in W^2 / (pi^2 nu),
+#: about 0.13 ms in the 40 um channel, but the shape takes about 10 ms at 1200 1/s, measured):
+#: the averages are over the whole periods after it
+TRANSIENT = 0.25
 #: fraction of the estimated explicit-IB limit c sqrt(rho h^3 / E) the cases' automatic dt takes
 DT_SAFETY = 0.7
 #: the FFT solver's automatic dt keeps the walls' Courant number U dt / h at most this
@@ -198,17 +203,20 @@ def analyse(series: dict) -> dict:
            "axis_ratio": float(series["axis_ratio"][-1]),
            "axis_ratio_moments": float(series["axis_ratio_moments"][-1]),
            "final_inclination_deg": math.degrees(float(series["inclination"][-1]))}
-    if turned > math.pi / 2:
-        out["regime"] = "tumbling"
-        marks = _crossings(t, theta, math.pi)
-    else:
-        marks = _crossings(t, psi, 2 * math.pi)
-        out["regime"] = "tank-treading" if marks else "undetermined"
+    tumbling = turned > math.pi / 2
+    series_, step = (theta, math.pi) if tumbling else (psi, 2 * math.pi)
+    marks = _crossings(t, series_, step)
+    out["regime"] = "tumbling" if tumbling else ("tank-treading" if marks else "undetermined")
     if not marks:
         return out
-    # whole periods after the first (the transient); with only one, that one
-    first, last = (marks[0], marks[-1]) if len(marks) >= 2 else (t[0], marks[0])
-    n = max(1, len(marks) - 1)
+    # whole periods counted from the end of the start-up transient (TRANSIENT of the run);
+    # when none fits after it, the first period from the start
+    i0 = int(np.searchsorted(t, TRANSIENT * t[-1]))
+    after = _crossings(t[i0:], series_[i0:], step)
+    if after:
+        first, last, n = float(t[i0]), after[-1], len(after)
+    else:
+        first, last, n = float(t[0]), marks[0], 1
     period = (last - first) / n
     out["periods_averaged"] = n
     out["window_s"] = [first, last]
