@@ -96,6 +96,15 @@ class DeltaKernel:
     weights: Weights = field(repr=False)
     membrane_dt_factor: float = 1.0
 
+    @functools.cached_property
+    def first_moment_error(self) -> float:
+        """Largest |sum_j (j - r) phi(j - r)| over offsets r (grid spacings): 0 for a kernel that
+        interpolates every linear field exactly (Peskin 2002's first-moment condition), about
+        0.02 for the seed's cosine kernel."""
+        r = np.linspace(0.0, 1.0, 201)
+        j = np.arange(-self.support, self.support + 1)[:, None]
+        return float(np.max(np.abs(np.sum((j - r) * self.phi(j - r), axis=0))))
+
     @property
     def half_width(self) -> float:
         """Radius of the support in grid spacings, ``support / 2``."""

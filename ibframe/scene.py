@@ -190,8 +190,11 @@ class Time:
 class IBOptions:
     """Immersed-boundary coupling options."""
 
-    delta: str = "cosine4"
-    """Regularised delta kernel: 'cosine4' (Crowl & Fogelson 2010, eq. 10), 'peskin4', 'roma3'."""
+    delta: str = "peskin4"
+    """Regularised delta kernel: 'peskin4' (the default: Peskin 2002's 4-point kernel, which
+    interpolates linear fields exactly), 'cosine4' (Crowl & Fogelson 2010, eq. 10: it holds
+    stiff bodies back, ``ibframe validate kernel-mobility``), 'roma3' (3-point: its explicit-IB
+    limit with stiff membranes is 0.3x the others')."""
     scheme: Annotated[str, BeforeValidator(lambda v: _SCHEME_ALIASES.get(v, v))] = "explicit"
     """IB time scheme, by registry name: 'explicit' (Crowl & Fogelson 2010, section 2.3: forces
     at X^n, spread, fluid step, interpolate, move) or 'midpoint' (second order: forces at the
@@ -254,6 +257,12 @@ class Cell:
     """Semi-axes (a, b) of an 'ellipse' rest shape."""
     initial_axes: Optional[tuple[Quantity("length", gt=0), Quantity("length", gt=0)]] = None
     """Start as an ellipse with these semi-axes instead of the rest shape (relaxation tests)."""
+    preset: Optional[Literal["seed", "reduced"]] = None
+    """Red-cell moduli by name (rbc only; default 'seed'): 'seed' is Table I of Crowl & Fogelson
+    2010 as written, 'reduced' the same with a smaller area modulus K that changes the single
+    cell's motion by less than 2 % and allows a larger explicit dt
+    (``structures.membrane.RBC_PRESETS``; README: "Membrane presets"). Moduli given beside it
+    win."""
     tension_law: Optional[Literal["skalak", "hookean"]] = None
     """Tension law (default: skalak for rbc, hookean otherwise)."""
     shear_modulus: Optional[Quantity("tension", ge=0)] = None
@@ -284,6 +293,8 @@ class Packing:
     """How many platelets to add."""
     platelet_diameter: Quantity("length", gt=0) = 2e-6
     """Platelet diameter (default 2 um)."""
+    preset: Literal["seed", "reduced"] = "seed"
+    """Moduli of the red cells placed (``cells[i].preset``): 'seed' (Table I) or 'reduced'."""
     gap: Optional[Quantity("length", ge=0)] = None
     """Smallest distance between two cells' markers (at least the largest marker spacing, so that
     outlines cannot cross unseen) and from a cell to a wall (at least h/2); default h."""

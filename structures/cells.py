@@ -7,7 +7,7 @@ import numpy as np
 
 from ibframe.errors import SceneError
 
-from .membrane import PLATELET_DEFAULTS, RBC_DEFAULTS, TENSION_LAWS, CellParams, MembraneSet
+from .membrane import PLATELET_DEFAULTS, RBC_PRESETS, TENSION_LAWS, CellParams, MembraneSet
 from .shapes import ellipse_curve, self_intersects, _resample_closed, place, signed_area
 
 
@@ -37,7 +37,10 @@ def _label(i, c):
 def cell_params(scene, h: float) -> list[CellParams]:
     out = []
     for i, c in enumerate(scene.cells):
-        d = dict(RBC_DEFAULTS if c.kind == "rbc" else PLATELET_DEFAULTS)
+        if c.preset is not None and c.kind != "rbc":
+            raise CellError(f"{_label(i, c)}: cells[{i}].preset: used only with kind = 'rbc' "
+                            f"(a {c.kind} takes its moduli from Table II or its own keys)")
+        d = dict(RBC_PRESETS[c.preset or "seed"] if c.kind == "rbc" else PLATELET_DEFAULTS)
         if c.tension_law is not None:
             d["tension_law"] = c.tension_law
         for key in ("shear_modulus", "area_modulus", "stiffness", "bending_modulus"):
@@ -133,6 +136,34 @@ def _unresolved(scene, params, h: float) -> list:
             f"grid cannot resolve their shape; use domain.h <= {w / support * 1e6:.3g} um"]
 
 
+#: the stiffness E [N/m] (linearised tension, ``TensionLaw.stiffness``) above which a kernel
+#: without the first-moment condition holds a body back: ``ibframe validate kernel-mobility``
+#: (LBM, h = 0.25 um, 1200 1/s) measured the seed's platelet (E = 2e-4 N/m) rotating at 0.911 of
+#: the rigid rate with cosine4 and 0.916 with peskin4, at 10x its moduli (E = 2e-3) at 0.926
+#: against 0.980, and from 100x (E = 2e-2) not at all (0.00 against 0.98)
+LOCKING_STIFFNESS = 2e-3
+
+
+def _held_back(scene, params) -> list:
+    """One warning naming the cells stiff enough to be held back by a kernel that lacks the
+    first-moment condition (:data:`LOCKING_STIFFNESS`)."""
+    from ibframe.delta import get_delta
+    from .membrane import TENSION_LAWS
+    k = get_delta(scene.ib.delta)
+    if k.first_moment_error < 1e-6:
+        return []
+    stiff = [i for i, p in enumerate(params)
+             if TENSION_LAWS[p.tension_law].stiffness(p) >= LOCKING_STIFFNESS]
+    if not stiff:
+        return []
+    shown = stiff if len(stiff) <= 6 else stiff[:6] + ["..."]
+    return [f"cells{shown}: membranes this stiff (E >= {LOCKING_STIFFNESS:g} N/m) are held back "
+            f"by ib.delta = '{k.name}', which does not interpolate linear flows exactly (first "
+            f"moment error {k.first_moment_error:.2g} h): a stiff capsule in shear rotated 7 % "
+            "slow at E = 2e-3 N/m and not at all from 2e-2 (ibframe validate kernel-mobility); "
+            "use ib.delta = 'peskin4'"]
+
+
 def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> MembraneSet:
     """A MembraneSet for ``scene.cells``; raises CellError naming the cell for an impossible
     set-up (self-intersecting rest shape, outside the domain, through a wall, overlapping)."""
@@ -192,5 +223,6 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
     warn = ([f"cells{coarse}: marker_spacing above h/2: cells may leak or interpenetrate "
              "(Crowl & Fogelson 2010, section 2.2)"] if coarse else [])
     warn += _unresolved(scene, params, h)
+    warn += _held_back(scene, params)
     return MembraneSet(params, Lx, initial=initial, max_stretch=scene.ib.max_stretch,
                        max_area_change=scene.ib.max_area_change, warnings=warn)

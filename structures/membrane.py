@@ -26,8 +26,12 @@ RBC_DEFAULTS = dict(tension_law="skalak", shear_modulus=6e-3 * DYN_PER_CM,
 PLATELET_DEFAULTS = dict(tension_law="hookean", stiffness=1e-1 * DYN_PER_CM,
                          bending_modulus=2e-11 * DYN_CM)
 
-#: named red-cell moduli: 'seed' is Crowl & Fogelson's Table I as written (every rbc's default)
-RBC_PRESETS = {"seed": dict(RBC_DEFAULTS)}
+#: named red-cell moduli: 'seed' is Crowl & Fogelson's Table I as written (every rbc's
+#: default); 'reduced' is Table I with a smaller area modulus K (4 dyn/cm, K/G = 667), the
+#: value ``ibframe validate rbc-stiffness`` is measuring (README, "How stiff is stiff
+#: enough"): the explicit-IB limit grows as 1 / sqrt(K), 11x at K = 4
+RBC_PRESETS = {"seed": dict(RBC_DEFAULTS),
+               "reduced": dict(RBC_DEFAULTS, area_modulus=4.0 * DYN_PER_CM)}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -116,7 +116,8 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
             T = tree()
             out.append(Cell(kind=kind, center=(f"{cx!r} m", f"{cy!r} m"),
                             angle_deg=math.degrees(ang),
-                            diameter=None if diam is None else f"{diam!r} m"))
+                            diameter=None if diam is None else f"{diam!r} m",
+                            preset=pk.preset if kind == "rbc" else None))
             break
         else:
             raise PackingError(

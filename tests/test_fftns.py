@@ -135,7 +135,7 @@ def _channel(**fftns):
 @pytest.mark.parametrize("raw,words", [
     (_channel(tether_stiffness="0 N/m^3"), ["fftns.tether_stiffness", "must be > 0"]),
     (_channel(tether_stiffness="-1e9 N/m^3"), ["fftns.tether_stiffness", "must be > 0"]),
-    (_channel(wall_gap="1 um"), ["fftns.wall_gap", "too small for the delta kernel 'cosine4'"]),
+    (_channel(wall_gap="1 um"), ["fftns.wall_gap", "too small for the delta kernel 'peskin4'"]),
     (_channel(wall_gap="9 um"), ["fftns.wall_gap", "prime factor 17"]),
     (_channel(collision="trt"), ["fftns.collision", "an LBM option", "[lbm]"]),
     (_channel() | {"lbm": {"tether_stiffness": "1e9 N/m^3"}},

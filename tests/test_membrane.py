@@ -197,3 +197,32 @@ def test_guard_areas_and_stretch_match_numpy():
         np.testing.assert_allclose(lam, ref_l, rtol=1e-14)
         assert np.array_equal(m.areas(X), area) and np.array_equal(m.edge_stretch(X), lam)
     assert np.any(X[:, 0] < 1e-6)      # the second set straddles x = 0
+
+
+def test_presets_are_the_scene_words_and_the_reduced_one_differs_only_in_k():
+    """structures.membrane.RBC_PRESETS holds exactly the names a scene's cells[i].preset and
+    packing.preset accept; 'seed' is Table I; 'reduced' changes K alone. A scene cell with
+    preset = 'reduced' gets its K, a modulus given beside the preset wins, and packing passes
+    its preset to every red cell it places."""
+    import typing
+
+    import ibframe
+    from ibframe.scene import Cell, Packing
+    from structures.membrane import RBC_PRESETS
+    words = set(typing.get_args(typing.get_args(typing.get_type_hints(Cell)["preset"])[0]))
+    assert words == set(RBC_PRESETS) == set(typing.get_args(typing.get_type_hints(Packing)["preset"]))
+    assert RBC_PRESETS["seed"] == RBC_DEFAULTS
+    diff = {k for k in RBC_DEFAULTS if RBC_PRESETS["reduced"][k] != RBC_DEFAULTS[k]}
+    assert diff == {"area_modulus"} and RBC_PRESETS["reduced"]["area_modulus"] < 5e2 * 1e-3
+    raw = {"name": "p", "domain": {"length": "20 um", "width": "20 um", "h": "0.25 um"},
+           "fluid": {"viscosity": "1.2 cP"},
+           "flow": {"drive": "couette", "top_wall_velocity": "1 mm/s"},
+           "time": {"dt": "1e-8 s", "duration": "1e-7 s"},
+           "cells": [{"kind": "rbc", "center": ["10 um", "10 um"], "preset": "reduced"},
+                     {"kind": "rbc", "center": ["10 um", "4 um"], "preset": "reduced",
+                      "area_modulus": "7 dyn/cm"}],
+           "packing": {"hematocrit": 0.05, "preset": "reduced"}}
+    sim = ibframe.build(ibframe.load_scene(raw))
+    K = [c.area_modulus for c in sim.cells.cells if c.kind == "rbc"]
+    assert K[0] == RBC_PRESETS["reduced"]["area_modulus"] and K[1] == pytest.approx(7e-3)
+    assert len(K) > 2 and all(k == RBC_PRESETS["reduced"]["area_modulus"] for k in K[2:])

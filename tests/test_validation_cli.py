@@ -124,6 +124,7 @@ ERRORS = [
     (["validate", "rbc-regimes", "--points", "3"], "--points must be a whole number >= 10"),
     (["validate", "rbc-regimes", "--area-modulus", "0"], "--area-modulus must be a number > 0"),
     (["validate", "rbc-regimes", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "rbc-regimes", "--confinement", "1"], "--confinement must be a number >= 1.5"),
     (["validate", "kernel-mobility", "--stiffness", "0"], "--stiffness must be comma-separated numbers > 0"),
     (["validate", "kernel-mobility", "--offsets", "-1"], "--offsets must be comma-separated numbers >= 0"),
     (["validate", "kernel-mobility", "--threads", "99"], "--threads must be a whole number from 0"),

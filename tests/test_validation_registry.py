@@ -12,7 +12,8 @@ from ibframe.registry import BENCHMARKS, CASES, available, lookup, register, unr
 from validation.base import Case, Integer, options
 
 SEVEN_CASES = {"poiseuille", "couette", "taylor-green", "tether-stability", "stiff-membrane",
-               "ellipse-relaxation", "platelet-shear"}
+               "ellipse-relaxation", "platelet-shear", "rbc-shear", "rbc-stiffness",
+               "rbc-regimes", "kernel-mobility"}
 THREE_BENCHMARKS = {"lbm", "fftns", "coupled"}
 
 #: a refused value for each option name the cases and benchmarks use (each must be refused)
@@ -22,7 +23,12 @@ BAD_VALUES = {
     "schemes": "nope", "stiffnesses": "-1e9", "shear_rates": "0", "steps": "0",
     "iterations": "0", "temporal_n": "2", "temporal_steps": "8,x", "t_end_decay": "0",
     "advection": "maybe", "resolutions_only": "2", "size": "1", "threads": "-1", "blocks": "0",
-    "with_force": "sometimes",
+    "with_force": "sometimes", "stiffness": "0", "offsets": "-1", "kernels": "gauss",
+    "points": "3", "shear_rate": "0", "confinement": "1", "preset": "soft", "area_modulus": "0",
+    "shear_modulus": "0", "bending_modulus": "-1", "delta": "gauss", "angle_deg": "91",
+    "quick": "maybe", "area_moduli": "0,1", "marker_spacings": "0", "spacing_modulus": "0",
+    "stability_steps": "1", "measure_stability": "maybe", "bending_moduli": "0",
+    "strain": "0",
 }
 
 

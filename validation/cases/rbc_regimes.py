@@ -32,7 +32,7 @@ SUI_TRANSITION_EB = 3e-11
 #: the full map and the quick one: bending moduli [dyn cm] and shear rates [1/s]
 FULL = {"bending_moduli": (2e-12, 1e-11, 3e-11, 6e-11, 1e-10),
         "shear_rates": (50.0, 150.0, 400.0, 1200.0)}
-QUICK = {"bending_moduli": (2e-12, 3e-11, 1e-10), "shear_rates": (300.0, 1200.0)}
+QUICK = {"bending_moduli": (2e-12, 3e-11, 1e-10), "shear_rates": (600.0, 1200.0)}
 #: the strain gamma t of each run (enough for a tumbling cell to turn through 90 degrees, and
 #: for a tank-treading membrane to go half-way round)
 STRAIN = 20.0
@@ -45,17 +45,21 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     quick: Switch() = False
-    """The quick map: E_B 2e-12, 3e-11, 1e-10 dyn cm at 300 and 1200 1/s (6 runs) instead of
+    """The quick map: E_B 2e-12, 3e-11, 1e-10 dyn cm at 600 and 1200 1/s (6 runs) instead of
     5 x 4. Default false."""
     bending_moduli: rs._optional(Reals(gt=0, unit="dyn cm", example="2e-12,3e-11,1e-10")) = None
     """E_B values [dyn cm], each once. Default 2e-12,1e-11,3e-11,6e-11,1e-10 (quick: 2e-12,
     3e-11,1e-10)."""
     shear_rates: rs._optional(Reals(gt=0, unit="1/s", example="300,1200")) = None
-    """Shear rates [1/s], each once. Default 50,150,400,1200 (quick: 300,1200)."""
+    """Shear rates [1/s], each once. Default 50,150,400,1200 (quick: 600,1200)."""
     strain: Real(gt=0) = STRAIN
     """Strain gamma t of each run. Default 20."""
-    points: Integer(ge=10, le=200) = 20
-    """Lattice points along the cell's axis. Default 20 (h = 0.4 um)."""
+    points: Integer(ge=10, le=200) = 30
+    """Lattice points along the cell's axis. Default 30 (h = 0.27 um; at 20 the cell tumbles
+    even at the seed's E_B and 1200 1/s, where at 30 and 40 it tank-treads)."""
+    confinement: Real(ge=1.5, le=20) = 2.5
+    """Wall distance over the cell's diameter. Default 2.5 (walls 20 um apart: a quarter of
+    rbc-shear's grid)."""
     preset: Choice(*RBC_PRESETS) = "seed"
     """The red-cell moduli (structures.membrane.RBC_PRESETS) at 1200 1/s. Default seed."""
     area_modulus: rs._optional(Real(gt=0)) = None
@@ -74,7 +78,7 @@ def _shear_options(o: Options, EB: float, g: float) -> rs.Options:
         RBC_PRESETS[o.preset]["area_modulus"] / 1e-3
     return rs.Options(solver=o.solver, points=o.points, t_end=o.strain / g, shear_rate=g,
                       preset=o.preset, area_modulus=K * g / 1200.0, bending_modulus=EB,
-                      angle_deg=45.0, threads=o.threads)
+                      angle_deg=45.0, confinement=o.confinement, threads=o.threads)
 
 
 def classify(series: dict) -> dict:

@@ -85,8 +85,9 @@ class Options:
     """Bending modulus E_B [dyn cm] instead of the preset's, e.g. 3e-11."""
     marker_spacing: Real(gt=0, le=2) = 0.5
     """Marker spacing in units of h (0 < s <= 2). Default 0.5 (the seed's rule)."""
-    delta: Choice(*_delta_names()) = "cosine4"
-    """Delta kernel (a registered one). Default cosine4 (the seed's eq. 10)."""
+    delta: Choice(*_delta_names()) = "peskin4"
+    """Delta kernel (a registered one). Default peskin4 (the scenes' default; the seed's eq. 10
+    is cosine4)."""
     angle_deg: Real(ge=-90, le=90) = 0.0
     """The cell's starting angle [deg] against the flow. Default 0."""
     threads: Threads() = 0

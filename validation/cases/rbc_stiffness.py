@@ -35,17 +35,19 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     area_moduli: Reals(gt=0, unit="dyn/cm", example="500,100,20,4,0.8", at_least=2,
-                       purpose="area moduli to compare") = (500.0, 100.0, 20.0, 4.0, 0.8)
+                       purpose="area moduli to compare") = (20.0, 4.0, 0.8, 0.16)
     """Skalak K values [dyn/cm], written without the unit, at least two, each once: one run
-    each. Default 500,100,20,4,0.8 (K/G = 8.3e4 down to 133)."""
+    each. Default 20,4,0.8,0.16 (K/G = 3333 down to 27; the seed's 500, K/G = 8.3e4, takes 5x
+    the steps of K = 20: dt ~ 1 / sqrt(K))."""
     marker_spacings: Reals(gt=0, example="0.5,1") = (0.5, 1.0)
     """Marker spacings (units of h) compared at --spacing-modulus; the first is the one the K
     sweep uses. Default 0.5,1."""
-    spacing_modulus: Real(gt=0) = 20.0
-    """K [dyn/cm] of the marker-spacing runs. Default 20."""
-    points: Integer(ge=10, le=200) = 20
-    """Lattice points along the cell's axis (h = 8 um / points). Default 20 (rbc-shear
-    --quick)."""
+    spacing_modulus: Real(gt=0) = 4.0
+    """K [dyn/cm] of the marker-spacing runs (a run of the K sweep with the same K and the
+    first spacing is reused). Default 4."""
+    points: Integer(ge=10, le=200) = 30
+    """Lattice points along the cell's axis (h = 8 um / points). Default 30 (at 20 the cell
+    tumbles where at 30 and 40 it tank-treads)."""
     t_end: rs._optional(rs.Time(gt=0)) = None
     """Simulated time of each run. Default 60 ms (rbc-shear --quick)."""
     shear_rate: Real(gt=0, le=1e5) = 1200.0
@@ -117,7 +119,9 @@ def run(o: Options) -> dict:
     converged = [r for r in rows if r["within_tolerance"]]
     softest = min(converged, key=lambda r: r["K_dyn_cm"]) if converged else None
     for sp in o.marker_spacings:
-        spacing_rows.append(_one(o, o.spacing_modulus, sp, stability=False))
+        same = [r for r in rows if r["K_dyn_cm"] == o.spacing_modulus
+                and sp == o.marker_spacings[0]]
+        spacing_rows.append(dict(same[0]) if same else _one(o, o.spacing_modulus, sp, False))
     base = spacing_rows[0]
     for r in spacing_rows:
         r["relative_to_first"] = {k: _rel(r[k], base[k]) for k in COMPARED}
