@@ -35,7 +35,7 @@ import numpy as np
 
 from ibframe.errors import IbframeWarning
 
-from ._common import CASE_MAX_MACH, DENSITY, NU, VISCOSITY, tether_stiffness
+from ._common import NU, couette_box_scene
 
 #: the red cell's diameter [m] (Crowl & Fogelson 2010, section 3.1: 8 um)
 RBC_DIAMETER = 8e-6
@@ -60,9 +60,9 @@ def shear_scene(name: str, solver: str, shear_rate: float, points: int, confinem
     """Scene dict: one cell (``cell``: the [[cells]] table without its centre) at the centre of a
     Couette channel of width W = ``confinement`` x 8 um (the red cell's diameter) and periodic
     length ``length_ratio`` x 8 um (default: W), grid spacing h = 8 um / ``points`` (``points``:
-    lattice points along the undeformed major axis), walls at -+ shear_rate W / 2. The FFT
-    solver's walls get a tenth of their stable tether stiffness at dt and a fluid layer of
-    W / 2 beyond each (its default for moving walls)."""
+    lattice points along the undeformed major axis), walls at -+ shear_rate W / 2
+    (:func:`validation.cases._common.couette_box_scene`; the FFT solver's walls get its default
+    fluid layer of W / 2 beyond each)."""
     h = RBC_DIAMETER / points
     W = confinement * RBC_DIAMETER
     L = (length_ratio or confinement) * RBC_DIAMETER
@@ -71,21 +71,10 @@ def shear_scene(name: str, solver: str, shear_rate: float, points: int, confinem
     n_y = max(4, round(W / h))
     W = n_y * h
     U = shear_rate * W / 2
-    raw = {"name": name, "solver": solver,
-           "domain": {"length": f"{L!r} m", "width": f"{W!r} m", "h": f"{h!r} m"},
-           "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
-           "flow": {"drive": "couette", "top_wall_velocity": f"{U!r} m/s",
-                    "bottom_wall_velocity": f"{-U!r} m/s"},
-           "time": {"dt": f"{dt!r} s", "duration": f"{t_end!r} s"},
-           "output": {"profile_plot": False},
-           "machine": {"threads": int(threads)},
-           "cells": [{"center": [f"{L / 2!r} m", f"{W / 2!r} m"], **cell}]}
+    raw = couette_box_scene(name, solver, L, W, h, -U, U, dt, t_end,
+                            [{"center": [f"{L / 2!r} m", f"{W / 2!r} m"], **cell}], threads)
     if delta is not None:
         raw["ib"] = {"delta": delta}
-    if solver == "lbm":
-        raw["lbm"] = {"collision": "trt", "max_mach": CASE_MAX_MACH}
-    elif solver == "fftns":
-        raw["fftns"] = {"tether_stiffness": f"{tether_stiffness(0.1, h, dt)!r} N/m^3"}
     return raw
 
 

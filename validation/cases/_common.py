@@ -290,21 +290,35 @@ def convergence_figure(result: dict, path) -> list[Path]:
     return out
 
 
-def shear_cell_scene(name, solver, shear_rate, dt, duration, cell, n=70, **sections) -> dict:
-    """One cell at the centre of an n x n Couette box at Crowl & Fogelson 2010's h = 1/7 um; the
-    walls move at +-shear_rate L/2. The FFT solver's tethers get a tenth of their stable
-    stiffness at dt."""
-    L = n * CF2010_H
+def couette_box_scene(name, solver, length, width, h, bottom, top, dt, duration, cells,
+                      threads=None) -> dict:
+    """Scene dict of a Couette box (walls at y = 0 and ``width`` moving at ``bottom`` and
+    ``top`` [m/s]; lengths [m]) holding the [[cells]] tables ``cells``, for the single-body
+    cases: the LBM with TRT and the cases' Mach bound, the FFT solver's tethers at a tenth of
+    their stable stiffness at dt, no profile figure; ``threads``: the [machine] key, when
+    given."""
     raw = {"name": name, "solver": solver,
-           "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{CF2010_H!r} m"},
+           "domain": {"length": f"{length!r} m", "width": f"{width!r} m", "h": f"{h!r} m"},
            "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
-           "flow": {"drive": "couette", "top_wall_velocity": f"{shear_rate * L / 2!r} m/s",
-                    "bottom_wall_velocity": f"{-shear_rate * L / 2!r} m/s"},
+           "flow": {"drive": "couette", "top_wall_velocity": f"{top!r} m/s",
+                    "bottom_wall_velocity": f"{bottom!r} m/s"},
            "time": {"dt": f"{dt!r} s", "duration": f"{duration!r} s"},
            "lbm": {"collision": "trt", "max_mach": CASE_MAX_MACH},
-           "fftns": {"tether_stiffness": f"{tether_stiffness(0.1, CF2010_H, dt)!r} N/m^3"},
+           "fftns": {"tether_stiffness": f"{tether_stiffness(0.1, h, dt)!r} N/m^3"},
            "output": {"profile_plot": False},
-           "cells": [{"center": [f"{L / 2!r} m", f"{L / 2!r} m"], **cell}]}
+           "cells": list(cells)}
+    if threads is not None:
+        raw["machine"] = {"threads": int(threads)}
+    return raw
+
+
+def shear_cell_scene(name, solver, shear_rate, dt, duration, cell, n=70, **sections) -> dict:
+    """One cell at the centre of an n x n Couette box at Crowl & Fogelson 2010's h = 1/7 um; the
+    walls move at +-shear_rate L/2 (:func:`couette_box_scene`)."""
+    L = n * CF2010_H
+    raw = couette_box_scene(name, solver, L, L, CF2010_H, -shear_rate * L / 2,
+                            shear_rate * L / 2, dt, duration,
+                            [{"center": [f"{L / 2!r} m", f"{L / 2!r} m"], **cell}])
     raw.update(sections)
     return raw
 

@@ -29,7 +29,7 @@ from structures.membrane import DYN_CM, DYN_PER_CM
 
 from ..base import Case, Reals, SolverName, Threads, options, plan_steps
 from ._cell_motion import SEED_TAU
-from ._common import CASE_MAX_MACH, DENSITY, NU, VISCOSITY, check_scenes, tether_stiffness
+from ._common import NU, check_scenes, couette_box_scene
 
 #: the seed's platelet (Table II): Hooke S [dyn/cm] and bending modulus E_B [dyn cm]; the sweep
 #: multiplies both by each --stiffness factor
@@ -119,19 +119,9 @@ def mobility_scene(solver, delta, shape, factor, offset, flow, dt, threads=0) ->
         lo = hi = UNIFORM_SPEED
         t_end = SETTLE + UNIFORM_TRAVEL / UNIFORM_SPEED
     steps = max(1, math.ceil(t_end / dt - 1e-9))
-    raw = {"name": f"mobility_{shape}", "solver": solver,
-           "domain": {"length": f"{BOX!r} m", "width": f"{BOX!r} m", "h": f"{H!r} m"},
-           "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
-           "flow": {"drive": "couette", "top_wall_velocity": f"{hi!r} m/s",
-                    "bottom_wall_velocity": f"{lo!r} m/s"},
-           "time": {"dt": f"{dt!r} s", "duration": f"{steps * dt!r} s"},
-           "ib": {"delta": delta},
-           "output": {"profile_plot": False}, "machine": {"threads": int(threads)},
-           "cells": [body_table(shape, factor, c)]}
-    if solver == "lbm":
-        raw["lbm"] = {"collision": "trt", "max_mach": CASE_MAX_MACH}
-    else:
-        raw["fftns"] = {"tether_stiffness": f"{tether_stiffness(0.1, H, dt)!r} N/m^3"}
+    raw = couette_box_scene(f"mobility_{shape}", solver, BOX, BOX, H, lo, hi, dt, steps * dt,
+                            [body_table(shape, factor, c)], threads)
+    raw["ib"] = {"delta": delta}
     return raw
 
 

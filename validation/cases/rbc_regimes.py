@@ -60,8 +60,8 @@ class Options:
     confinement: Real(ge=1.5, le=20) = 2.5
     """Wall distance over the cell's diameter. Default 2.5 (walls 20 um apart: a quarter of
     rbc-shear's grid)."""
-    preset: Choice(*RBC_PRESETS) = "seed"
-    """The red-cell moduli (structures.membrane.RBC_PRESETS) at 1200 1/s. Default seed."""
+    preset: Choice(*RBC_PRESETS) = "reduced"
+    """The red-cell moduli (structures.membrane.RBC_PRESETS) at 1200 1/s. Default reduced."""
     area_modulus: rs._optional(Real(gt=0)) = None
     """K [dyn/cm] at 1200 1/s instead of the preset's."""
     threads: Threads() = 0

@@ -32,10 +32,11 @@ REFERENCES = {
             "source": "Sui et al. 2007 as the seed quotes them (no bending; 'about')"},
 }
 
-#: --quick: coarser and shorter than the default (20 points along the axis instead of 40, 60 ms
-#: instead of 100 ms)
-QUICK = {"points": 20, "t_end": 0.06}
-DEFAULT = {"points": 40, "t_end": 0.1}
+#: --quick: coarser, narrower and shorter than the default (30 points along the axis instead of
+#: 40, walls 2.5 diameters apart instead of 5, 40 ms instead of 100 ms; at 20 points the cell
+#: tumbles where at 30 and 40 it tank-treads)
+QUICK = {"points": 30, "t_end": 0.04, "confinement": 2.5}
+DEFAULT = {"points": 40, "t_end": 0.1, "confinement": 5.0}
 
 
 def _optional(inner):
@@ -58,25 +59,27 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     quick: Switch() = False
-    """A coarser, shorter run: 20 points along the axis (h = 0.4 um) and 60 ms instead of 40
-    (h = 0.2 um) and 100 ms; --points and --t-end, when given, win. Default false."""
+    """A coarser, narrower, shorter run: 30 points along the axis (h = 0.27 um), walls 2.5
+    diameters apart and 40 ms instead of 40 points (h = 0.2 um), 5 diameters and 100 ms;
+    --points, --confinement and --t-end, when given, win. Default false."""
     points: _optional(Integer(ge=10, le=200)) = None
     """Lattice points along the undeformed major axis (10..200): h = 8 um / points. Default 40
-    (the seed's Fig. 5), 20 with --quick."""
+    (the seed's Fig. 5), 30 with --quick."""
     t_end: _optional(Time(gt=0)) = None
-    """Simulated time, e.g. '100 ms'. Default 100 ms (60 ms with --quick)."""
+    """Simulated time, e.g. '100 ms'. Default 100 ms (40 ms with --quick)."""
     dt: _optional(Time(gt=0)) = None
     """Time step, e.g. '20 ns'. Default: 0.7 of the estimated explicit-IB limit c sqrt(rho h^3 / E),
     and on the LBM at most the seed's tau = 4.03, on the FFT solver a wall Courant number of
     0.1."""
     shear_rate: Real(gt=0, le=1e5) = 1200.0
     """Shear rate [1/s] of the walls (written without the unit). Default 1200."""
-    confinement: Real(ge=1.5, le=20) = 5.0
-    """Wall distance over the cell's diameter (8 um), 1.5..20. Default 5 (walls 40 um
-    apart)."""
-    preset: Choice(*RBC_PRESETS) = "seed"
-    """Red-cell moduli by name (structures.membrane.RBC_PRESETS): 'seed' is Table I.
-    Default seed."""
+    confinement: _optional(Real(ge=1.5, le=20)) = None
+    """Wall distance over the cell's diameter (8 um), 1.5..20. Default 5 (walls 40 um apart),
+    2.5 with --quick."""
+    preset: Choice(*RBC_PRESETS) = "reduced"
+    """Red-cell moduli by name (structures.membrane.RBC_PRESETS): 'seed' is Table I, 'reduced'
+    the same with a smaller K. Default reduced (with 'seed' the default run takes about 11x
+    the steps: dt ~ 1 / sqrt(K))."""
     area_modulus: _optional(Real(gt=0)) = None
     """Skalak K [dyn/cm] instead of the preset's (written without the unit)."""
     shear_modulus: _optional(Real(gt=0)) = None
@@ -100,12 +103,14 @@ def settings(o: Options) -> dict:
     base = QUICK if o.quick else DEFAULT
     points = o.points if o.points is not None else base["points"]
     t_end = o.t_end if o.t_end is not None else base["t_end"]
+    conf = o.confinement if o.confinement is not None else base["confinement"]
     cell = cell_table(o)
     if o.dt is not None:
         dt, why = o.dt, "--dt"
     else:
-        dt, why = cm.auto_dt(o.solver, o.shear_rate, points, o.confinement, cell, o.delta)
-    return {"points": points, "t_end": t_end, "cell": cell, "dt": dt, "dt_rule": why}
+        dt, why = cm.auto_dt(o.solver, o.shear_rate, points, conf, cell, o.delta)
+    return {"points": points, "t_end": t_end, "confinement": conf, "cell": cell, "dt": dt,
+            "dt_rule": why}
 
 
 def cell_table(o: Options) -> dict:
@@ -124,7 +129,7 @@ def cell_table(o: Options) -> dict:
 
 def scene(o: Options, s: "dict | None" = None) -> dict:
     s = s or settings(o)
-    return cm.shear_scene("rbc_shear", o.solver, o.shear_rate, s["points"], o.confinement,
+    return cm.shear_scene("rbc_shear", o.solver, o.shear_rate, s["points"], s["confinement"],
                           s["t_end"], s["dt"], s["cell"], o.delta, o.threads)
 
 
@@ -177,7 +182,7 @@ def run_result(o, s, sim, series, wall, warns) -> dict:
     m = t_s >= t0
     X = sim.cells.unwrapped(sim.structures.X, 0)
     res = {"case": "rbc-shear", "solver": o.solver, "quick": o.quick, "points": s["points"],
-           "h_m": h, "confinement": o.confinement, "width_m": sim.scene.domain.width,
+           "h_m": h, "confinement": s["confinement"], "width_m": sim.scene.domain.width,
            "length_m": sim.scene.domain.length, "shear_rate_1_s": o.shear_rate,
            "shear_rate_measured_1_s": cm.measured_shear_rate(sim),
            "delta": o.delta, "preset": o.preset, "marker_spacing": o.marker_spacing,

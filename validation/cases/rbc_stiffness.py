@@ -49,7 +49,7 @@ class Options:
     """Lattice points along the cell's axis (h = 8 um / points). Default 30 (at 20 the cell
     tumbles where at 30 and 40 it tank-treads)."""
     t_end: rs._optional(rs.Time(gt=0)) = None
-    """Simulated time of each run. Default 60 ms (rbc-shear --quick)."""
+    """Simulated time of each run. Default 60 ms."""
     shear_rate: Real(gt=0, le=1e5) = 1200.0
     """Shear rate [1/s]. Default 1200."""
     stability_steps: Integer(ge=100) = 2000
@@ -61,7 +61,7 @@ class Options:
 
 
 def _shear_options(o: Options, K: float, spacing: float) -> rs.Options:
-    return rs.Options(solver=o.solver, points=o.points, t_end=o.t_end or rs.QUICK["t_end"],
+    return rs.Options(solver=o.solver, points=o.points, t_end=o.t_end or 0.06, confinement=5.0,
                       shear_rate=o.shear_rate, area_modulus=K, marker_spacing=spacing,
                       threads=o.threads)
 
@@ -81,7 +81,7 @@ def largest_stable_dt(so: rs.Options, steps: int, iterations: int = 8) -> dict:
         est = build(load_scene(raw)).membrane_dt_limit()[0]
 
     def stable(dt):
-        trial = cm.shear_scene("trial", so.solver, so.shear_rate, s["points"], so.confinement,
+        trial = cm.shear_scene("trial", so.solver, so.shear_rate, s["points"], s["confinement"],
                                steps * dt, dt, s["cell"], so.delta, so.threads)
         trial.setdefault("ib", {})["guard_interval"] = 10
         with warnings.catch_warnings():
