@@ -317,13 +317,13 @@ def _cmd_validate(args) -> int:
         print(f"error: validate {args.case}: interrupted (a validation keeps no partial "
               f"results or checkpoints); rerun it with: {rerun}", file=sys.stderr)
         return 130
-    for line in case.summary(res):
-        print(line)
     solver = res.get("solver")
     if json_path is None:
         json_path = Path(f"results/validate_{args.case}" + (f"_{solver}" if solver else "")
                          + ".json")
-    _write_json(res, json_path)
+    _write_json(res, json_path)          # first: what the runs measured is kept whatever follows
+    for line in case.summary(res):
+        print(line)
     print(f"wrote {json_path}")
     for p in case.figure(res, Path(png_arg) if png_arg else json_path.with_suffix(".png")):
         print(f"wrote {p}")

@@ -141,7 +141,7 @@ _KEEP = ("regime", "inclination_deg", "swing_deg", "axis_ratio", "axis_ratio_mom
          "tank_treading_period_s", "tumbling_period_s", "periods_averaged", "area_drift",
          "perimeter_drift", "dt_s", "dt_rule", "steps", "t_end_s", "wall_seconds",
          "simulated_ms_per_wall_hour", "n_markers", "marker_spacing", "h_m", "moduli",
-         "shear_rate_measured_1_s", "warnings")
+         "shear_rate_measured_1_s", "warnings", "turned_deg")
 
 
 def _one(o: Options, K: float, spacing: float, stability: bool) -> dict:
