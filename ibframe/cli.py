@@ -382,6 +382,7 @@ def catalogue() -> dict:
         for field, values in sorted(getattr(opts, "CHOICES", {}).items()):
             out[f"{field} models ({name}.{field})"] = dict(values)
     out["cell kinds ([[cells]] kind)"] = dict(sc.CELL_KINDS)
+    out["red-cell presets ([[cells]] preset)"] = dict(sc.RBC_PRESET_NAMES)
     out["flow drives (flow.drive)"] = dict(sc.FLOW_DRIVES)
     out["validation cases (ibframe validate)"] = {n: lookup(CASES, n).description
                                                   for n in available(CASES)}

@@ -131,6 +131,14 @@ CELL_KINDS = {
     "ellipse": "an elliptical capsule with semi-axes cells.axes (Table II moduli by default)",
 }
 
+#: the named red-cell moduli a scene accepts (``cells[i].preset``, ``packing.preset``); their
+#: values live in ``structures.membrane.RBC_PRESETS`` (a test keeps the two in step)
+RBC_PRESET_NAMES = {
+    "seed": "Table I of Crowl & Fogelson 2010 as written (G 6e-3, K 5e2 dyn/cm, E_B 2e-12 dyn cm)",
+    "reduced": "Table I with K = 4 dyn/cm: an 11x larger explicit dt (README: 'How stiff is "
+               "stiff enough')",
+}
+
 
 @scene_dataclass
 class Domain:
@@ -257,7 +265,7 @@ class Cell:
     """Semi-axes (a, b) of an 'ellipse' rest shape."""
     initial_axes: Optional[tuple[Quantity("length", gt=0), Quantity("length", gt=0)]] = None
     """Start as an ellipse with these semi-axes instead of the rest shape (relaxation tests)."""
-    preset: Optional[Literal["seed", "reduced"]] = None
+    preset: Optional[Literal[tuple(RBC_PRESET_NAMES)]] = None
     """Red-cell moduli by name (rbc only; default 'seed'): 'seed' is Table I of Crowl & Fogelson
     2010 as written, 'reduced' the same with a smaller area modulus K that changes the single
     cell's motion by less than 2 % and allows a larger explicit dt
@@ -293,7 +301,7 @@ class Packing:
     """How many platelets to add."""
     platelet_diameter: Quantity("length", gt=0) = 2e-6
     """Platelet diameter (default 2 um)."""
-    preset: Literal["seed", "reduced"] = "seed"
+    preset: Literal[tuple(RBC_PRESET_NAMES)] = "seed"
     """Moduli of the red cells placed (``cells[i].preset``): 'seed' (Table I) or 'reduced'."""
     gap: Optional[Quantity("length", ge=0)] = None
     """Smallest distance between two cells' markers (at least the largest marker spacing, so that
