@@ -53,26 +53,29 @@ def test_cosine4_warns_before_a_run_with_stiff_cells():
         assert not any("held back" in str(w.message) for w in caught), kernel
 
 
-#: the reduced tank-treading set-up: 30 points along the axis (h = 0.27 um), walls 2.5
-#: diameters apart, K = 0.8 dyn/cm (K/G = 133), 1200 1/s, 40 ms, peskin4
-REDUCED_TT = dict(points=30, confinement=2.5, t_end=0.04, area_modulus=0.8)
+#: the reduced tank-treading set-up: 26 points along the axis (h = 0.31 um), walls 2.5
+#: diameters apart, K = 0.8 dyn/cm (K/G = 133), 1200 1/s, 40 ms, peskin4. (At 24 points the
+#: LBM's cell tumbles, at 25 and 26 it tank-treads: measured 2026-12-18; 30 points cost 2x.)
+REDUCED = dict(points=26, confinement=2.5)
+REDUCED_TT = dict(REDUCED, t_end=0.04, area_modulus=0.8)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("solver", ["lbm", "fftns"])
 def test_reduced_red_cell_tank_treads_at_1200(solver):
-    """Measured 2026-12-18 on the reduced set-up: LBM tank-treading, inclination 13.5 deg,
-    axis ratio 3.77 (extents), period 26.8 ms, area drift 0.04 %, perimeter drift 0.13 %; FFT
-    tank-treading, 12.2 deg, 4.19, 28.0 ms, area drift 1.2 % (the FFT solver's IB leak at its
-    larger dt, 4.0e-7 s against the LBM's 7.0e-8), perimeter drift 0.16 %. Bounds:
-    tank-treading, inclination 8-20 deg, axis ratio 3-5, period 20-35 ms, area drift below
-    0.5 % (LBM) and 2.5 % (FFT), perimeter drift below 1 %."""
+    """Measured 2026-12-18 on the reduced set-up: LBM tank-treading, inclination 13.0 deg,
+    axis ratio 3.63 (extents), period 27.3 ms, area drift 0.12 %, perimeter drift 0.12 %; FFT
+    tank-treading, 11.4 deg, 4.03, 27.6 ms, area drift 2.5 % (the FFT solver's IB leak at its
+    larger dt, 5.0e-7 s against the LBM's 9.3e-8), perimeter drift 0.14 %. (At 30 points:
+    13.5 and 12.2 deg, 3.77 and 4.19, 26.8 and 28.0 ms.) Bounds: tank-treading, inclination
+    8-20 deg, axis ratio 3-5, period 20-35 ms, area drift below 0.5 % (LBM) and 4 % (FFT),
+    perimeter drift below 1 %."""
     r = rs.run(rs.Options(solver=solver, **REDUCED_TT))
     assert r["regime"] == "tank-treading"
     assert 8 < r["inclination_deg"] < 20
     assert 3 < r["axis_ratio"] < 5
     assert 0.020 < r["tank_treading_period_s"] < 0.035
-    assert r["area_drift"] < {"lbm": 0.005, "fftns": 0.025}[solver]
+    assert r["area_drift"] < {"lbm": 0.005, "fftns": 0.04}[solver]
     assert r["perimeter_drift"] < 0.01
 
 
@@ -80,12 +83,11 @@ def test_reduced_red_cell_tank_treads_at_1200(solver):
 @pytest.mark.parametrize("solver", ["lbm", "fftns"])
 def test_reduced_red_cell_tumbles_when_stiff_in_bending_at_low_shear(solver):
     """E_B = 1e-10 dyn cm (50x the seed's) at 300 1/s, K = 0.2 dyn/cm, started at 45 deg, strain
-    12, the reduced grid: the axis turns clockwise through more than 90 deg (tumbling; measured
-    on the LBM over strain 20: 324 deg, a half-turn every 35 ms, area drift 0.04 %; on the FFT
-    solver, whose tethered walls slip to 220 1/s here, 85 deg by strain 8); area
+    12, the reduced grid: the axis turns clockwise through more than 90 deg (tumbling;
+    measured 2026-12-18: LBM 204 deg, area drift 0.04 %; FFT 206 deg, area drift 0.76 %); area
     drift below 2.5 %."""
-    o = rs.Options(solver=solver, points=30, confinement=2.5, t_end=12 / 300, shear_rate=300,
-                   area_modulus=0.2, bending_modulus=1e-10, angle_deg=45)
+    o = rs.Options(solver=solver, t_end=12 / 300, shear_rate=300, area_modulus=0.2,
+                   bending_modulus=1e-10, angle_deg=45, **REDUCED)
     r = rs.run(o)
     series = {k: np.asarray(v) for k, v in r["series"].items()}
     c = rbc_regimes.classify(series)

@@ -96,6 +96,8 @@ ERRORS = [
     # the single red cell, its stiffness sweep and regime map, the kernels' mobility
     (["validate", "rbc-shear", "--points", "5"], "--points must be a whole number >= 10 and <= 200"),
     (["validate", "rbc-shear", "--t-end", "0"], "--t-end must be > 0 s"),
+    (["validate", "rbc-shear", "--solver", "fftns", "--points", "25", "--quick"],
+     "--points 25, --confinement 2.5 (--solver fftns): the run's scene is refused: domain.length"),
     (["validate", "rbc-shear", "--t-end", "1e-9"], "is shorter than one time step"),
     (["validate", "rbc-shear", "--dt", "-1"], "--dt must be > 0 s"),
     (["validate", "rbc-shear", "--dt", "1e-6"],
@@ -117,6 +119,9 @@ ERRORS = [
     (["validate", "rbc-stiffness", "--t-end", "0"], "--t-end must be > 0 s"),
     (["validate", "rbc-stiffness", "--shear-rate", "-1"], "--shear-rate must be a number > 0"),
     (["validate", "rbc-stiffness", "--stability-steps", "10"], "--stability-steps must be a whole number >= 100"),
+    (["validate", "rbc-stiffness", "--rows", "/dev/null/rows.jsonl"],
+     "--rows must be a file path whose folder can be made"),
+    (["validate", "rbc-regimes", "--rows", ""], "--rows must be a file path, got ''"),
     (["validate", "rbc-stiffness", "--threads", "99"], "--threads must be a whole number from 0"),
     (["validate", "rbc-regimes", "--bending-moduli", "0"], "numbers > 0 dyn cm"),
     (["validate", "rbc-regimes", "--shear-rates", "0"], "numbers > 0 1/s"),

@@ -239,6 +239,85 @@ def Time(*, gt=None, ge=None, lt=None, le=None):
     return Annotated[float, BeforeValidator(_v)]
 
 
+def OutputPath():
+    """A file path to write (text; its folder is made when needed), or None: not given."""
+
+    def _v(v):
+        if v is None:
+            return None
+        if not isinstance(v, str) or not v.strip():
+            _fail("a file path")
+        from pathlib import Path
+        p = Path(v.strip()).resolve()
+        up = next(a for a in (p.parent, *p.parent.parents) if a.exists())
+        if p.is_dir() or not up.is_dir():
+            _fail(f"a file path whose folder can be made ({str(up)!r} is "
+                  f"{'a folder' if p.is_dir() else 'a file'})")
+        return v.strip()
+
+    return Annotated[Optional[str], BeforeValidator(_v)]
+
+
+class RunRows:
+    """The finished runs of a many-run case, kept in a JSON-lines file as each one ends (one
+    line: ``{"key": ..., "row": ...}``), so that a case killed after hours keeps what it
+    measured, and a rerun with the same file reads those runs back instead of repeating them.
+
+    ``key``: a JSON-ready dict of every setting the run's answer depends on (a run is reused
+    only when its key is equal). ``path`` None: nothing is kept (every run is made). The file
+    is read again on every miss, so two processes given the same file (each with the runs in
+    its own order) share the work instead of repeating it."""
+
+    def __init__(self, path: "str | None"):
+        from pathlib import Path
+        self.path = Path(path) if path else None
+        self._done: dict[str, dict] = {}
+        self.reused = 0
+        self._read()
+
+    def _read(self) -> None:
+        import json
+        if self.path is None or not self.path.exists():
+            return
+        for line in self.path.read_text().splitlines():
+            if line.strip():
+                try:
+                    d = json.loads(line)
+                    self._done[self._text(d["key"])] = d["row"]
+                except (ValueError, KeyError, TypeError):
+                    continue        # a line cut short by a kill: that run is made again
+
+    @staticmethod
+    def _text(key) -> str:
+        import json
+
+        from ibframe.cli import _plain
+        return json.dumps(_plain(key), sort_keys=True)
+
+    def get(self, key) -> "dict | None":
+        """The kept row of the run with this key, or None."""
+        row = self._done.get(self._text(key))
+        if row is None:
+            self._read()        # another process sharing the file may have made it since
+            row = self._done.get(self._text(key))
+        if row is not None:
+            self.reused += 1
+        return row
+
+    def put(self, key, row: dict) -> dict:
+        """Keep ``row`` (appended to the file at once, flushed); returns it."""
+        import json
+
+        from ibframe.cli import _plain
+        self._done[self._text(key)] = row
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.path, "a") as f:
+                f.write(json.dumps({"key": _plain(key), "row": _plain(row)}) + "\n")
+                f.flush()
+        return row
+
+
 def Choice(*values: str):
     """One of a fixed set of words."""
     what = "one of " + ", ".join(repr(s) for s in values)

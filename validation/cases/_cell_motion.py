@@ -78,31 +78,41 @@ def shear_scene(name: str, solver: str, shear_rate: float, points: int, confinem
     return raw
 
 
-def auto_dt(solver: str, shear_rate: float, points: int, confinement: float, cell: dict,
-            delta: "str | None" = None) -> tuple[float, str]:
-    """(dt [s], what set it): :data:`DT_SAFETY` of the estimated explicit-IB limit c sqrt(rho h^3 / E) of
-    the cell (``Model.membrane_dt_limit``), capped on the LBM by the seed's relaxation time
-    (:data:`SEED_TAU`: dt <= (tau - 1/2) h^2 / (3 nu)) and on the FFT solver by the walls'
-    Courant number (:data:`FFT_MAX_COURANT`)."""
+def capped_dt(raw: dict, solver: str, h: float, safety: float = None,
+              wall_speed: "float | None" = None) -> tuple[float, str]:
+    """(dt [s], what set it) for the scene ``raw`` (any dt in it): ``safety`` (default
+    :data:`DT_SAFETY`) of the explicit-IB limit c sqrt(rho h^3 / E) the built scene estimates
+    (``Model.membrane_dt_limit``, with the kernel's factor), capped by the dt at which the LBM
+    has the seed's relaxation time (:data:`SEED_TAU`: dt <= (tau - 1/2) h^2 / (3 nu)), or, on the
+    FFT solver with ``wall_speed`` [m/s] given, by the walls' Courant number
+    (:data:`FFT_MAX_COURANT`)."""
     from ibframe.scene import load_scene
     from ibframe.simulation import build
 
-    h = RBC_DIAMETER / points
-    raw = shear_scene("probe", solver, shear_rate, points, confinement, 1e-3, 1e-9, cell, delta)
+    safety = DT_SAFETY if safety is None else safety
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)
-        sim = build(load_scene(raw))
-    lim = sim.membrane_dt_limit()
+        lim = build(load_scene(raw)).membrane_dt_limit()
     choices = []
     if lim is not None:
-        choices.append((DT_SAFETY * lim[0], f"{DT_SAFETY:g} x the explicit-IB limit c sqrt(rho h^3 / E)"))
-    if solver == "lbm":
+        choices.append((safety * lim[0],
+                        f"{safety:g} x the explicit-IB limit c sqrt(rho h^3 / E)"))
+    if solver != "lbm" and wall_speed is not None:
+        choices.append((FFT_MAX_COURANT * h / wall_speed,
+                        f"wall Courant number {FFT_MAX_COURANT:g}"))
+    else:
         choices.append(((SEED_TAU - 0.5) * h * h / (3 * NU),
                         f"the LBM at the seed's tau = {SEED_TAU:.3g}"))
-    else:
-        U = shear_rate * confinement * RBC_DIAMETER / 2
-        choices.append((FFT_MAX_COURANT * h / U, f"wall Courant number {FFT_MAX_COURANT:g}"))
     return min(choices)
+
+
+def auto_dt(solver: str, shear_rate: float, points: int, confinement: float, cell: dict,
+            delta: "str | None" = None) -> tuple[float, str]:
+    """(dt [s], what set it) of the single-cell shear scene: :func:`capped_dt`, the FFT solver's
+    cap set by the walls' speed."""
+    h = RBC_DIAMETER / points
+    raw = shear_scene("probe", solver, shear_rate, points, confinement, 1e-3, 1e-9, cell, delta)
+    return capped_dt(raw, solver, h, wall_speed=shear_rate * confinement * RBC_DIAMETER / 2)
 
 
 class Recorder:

@@ -342,3 +342,39 @@ class ChannelOptions:
     """End time in units of the diffusion time W^2/nu (dimensionless)."""
     precision: Choice("float64", "float32") = "float64"
     """LBM storage precision: float64 or float32. Default float64."""
+
+
+def trial_is_stable(raw: dict, label: "str | None" = None, area_change: float = 0.1) -> bool:
+    """Does the scene ``raw`` (one cell, index 0, with the blow-up guards on) run its steps to
+    the end? Stable: no guard trips (any SimulationError of the trial means unstable: a blow-up
+    is what a trial looks for, so it never ends the case) and the cell's area changes by less
+    than ``area_change`` (relative). ``label``: the run's name in a progress bar."""
+    import warnings
+
+    from ibframe.errors import IbframeWarning, SimulationError
+
+    from ..base import run_sim
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IbframeWarning)   # the limit is what is measured
+        sim = build(load_scene(raw))
+    a0 = sim.cells.areas(sim.structures.X)[0]
+    try:
+        with np.errstate(all="ignore"):
+            run_sim(sim, label)
+            a1 = sim.cells.areas(sim.structures.X)[0]
+    except SimulationError:
+        return False
+    return bool(np.isfinite(a1) and abs(a1 / a0 - 1) < area_change)
+
+
+def log_bisect(stable, lo: float, hi: float, iterations: int) -> tuple[float, float]:
+    """(a, b): the bracket of the largest stable dt after ``iterations`` halvings in log dt of
+    [lo, hi] (``stable(dt) -> bool``; lo is taken as stable, hi as not)."""
+    a, b = lo, hi
+    for _ in range(iterations):
+        m = math.sqrt(a * b)
+        if stable(m):
+            a = m
+        else:
+            b = m
+    return a, b

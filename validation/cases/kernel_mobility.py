@@ -28,7 +28,7 @@ from ibframe.errors import IbframeWarning, SimulationError
 from structures.membrane import DYN_CM, DYN_PER_CM
 
 from ..base import Case, Reals, SolverName, Threads, options, plan_steps
-from ._cell_motion import SEED_TAU
+from ._cell_motion import capped_dt
 from ._common import NU, check_scenes, couette_box_scene
 
 #: the seed's platelet (Table II): Hooke S [dyn/cm] and bending modulus E_B [dyn cm]; the sweep
@@ -126,17 +126,11 @@ def mobility_scene(solver, delta, shape, factor, offset, flow, dt, threads=0) ->
 
 
 def stable_dt(solver: str, factor: float, shape: str, kernel: str) -> float:
-    """The runs' dt [s]: :data:`DT_SAFETY` of the explicit-IB limit the built scene estimates
-    (``Model.membrane_dt_limit``, with the kernel's factor), and never above the dt at which the
-    LBM would have the seed's tau (:data:`validation.cases._cell_motion.SEED_TAU`)."""
-    from ibframe.scene import load_scene
-    from ibframe.simulation import build
-    cap = (SEED_TAU - 0.5) * H * H / (3 * NU)
+    """The runs' dt [s]: :data:`DT_SAFETY` of the explicit-IB limit the built scene estimates,
+    never above the dt at which the LBM would have the seed's tau (on both solvers, so that
+    they run the same steps; :func:`validation.cases._cell_motion.capped_dt`)."""
     raw = mobility_scene(solver, kernel, shape, factor, 0.0, "shear", 1e-9)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IbframeWarning)
-        lim = build(load_scene(raw)).membrane_dt_limit()
-    return min(cap, DT_SAFETY * lim[0]) if lim else cap
+    return capped_dt(raw, solver, H, DT_SAFETY)[0]
 
 
 def _kernels() -> list[str]:

@@ -22,8 +22,10 @@ import math
 
 from structures.membrane import RBC_PRESETS
 
-from ..base import Case, Choice, Integer, Real, Reals, SolverName, Switch, Threads, options, \
-    plan_steps
+import dataclasses
+
+from ..base import Case, Choice, Integer, OutputPath, Real, Reals, RunRows, SolverName, Switch, \
+    Threads, options, plan_steps
 from . import _cell_motion as cm
 from . import rbc_shear as rs
 
@@ -66,6 +68,9 @@ class Options:
     """K [dyn/cm] at 1200 1/s instead of the preset's."""
     threads: Threads() = 0
     """Threads (0: automatic). Default 0."""
+    rows: OutputPath() = None
+    """JSON-lines file that keeps each run as it ends; rerun with the same file and the runs
+    already in it are read back, not repeated. Default: none."""
 
 
 def grid(o: Options) -> tuple[tuple, tuple]:
@@ -109,20 +114,28 @@ def check(o: Options) -> None:
 def run(o: Options) -> dict:
     from ibframe.scene import load_scene, steps_of
     EBs, gs = grid(o)
-    plans = []
+    kept = RunRows(o.rows)
+    plans, rows = [], []
     for g in gs:
         for EB in EBs:
             so = _shear_options(o, EB, g)
             s = rs.settings(so)
             plans.append((EB, g, so, s, rs.scene(so, s)))
-    plan_steps(sum(steps_of(load_scene(p[4]))[0] for p in plans))
-    rows = []
-    for EB, g, so, s, raw in plans:
+    todo = []
+    for i, p in enumerate(plans):
+        key = {k: v for k, v in dataclasses.asdict(p[2]).items() if k != "threads"}
+        row = kept.get(key)
+        if row is None:
+            todo.append((i, key, p))
+        rows.append(row)
+    plan_steps(sum(steps_of(load_scene(p[4]))[0] for _, _, p in todo))
+    for i, key, (EB, g, so, s, raw) in todo:
         sim, series, wall, warns = cm.run_cell(raw, f"{o.solver} EB={EB:g} {g:g}/s",
                                                1.0 / (cm.SAMPLES_PER_STRAIN * g))
         c = classify(series)
         a = cm.analyse(series)
-        rows.append({"bending_modulus_dyn_cm": EB, "shear_rate_1_s": g, **c,
+        rows[i] = kept.put(key, {
+                     "bending_modulus_dyn_cm": EB, "shear_rate_1_s": g, **c,
                      "area_modulus_dyn_cm": so.area_modulus,
                      "final_inclination_deg": a["final_inclination_deg"],
                      "area_drift": a["area_drift"], "perimeter_drift": a["perimeter_drift"],
@@ -134,7 +147,7 @@ def run(o: Options) -> dict:
             "quick": o.quick, "bending_moduli_dyn_cm": list(EBs), "shear_rates_1_s": list(gs),
             "runs": rows, "transition": transition(rows),
             "sui_transition_dyn_cm": SUI_TRANSITION_EB,
-            "wall_seconds": sum(r["wall_seconds"] for r in rows)}
+            "wall_seconds": sum(r["wall_seconds"] for r in rows), "runs_read_back": kept.reused}
 
 
 def transition(rows) -> dict:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from typing import Annotated, Optional
 
-import numpy as np
 from pydantic import BeforeValidator
 
 from structures.membrane import DYN_CM, DYN_PER_CM, RBC_PRESETS
@@ -136,7 +135,14 @@ def scene(o: Options, s: "dict | None" = None) -> dict:
 def check(o: Options) -> None:
     """Refuse, before any work: a run shorter than a step, a dt above the cell's estimated
     explicit-IB limit, a scene the solver refuses (e.g. an LBM Mach number above 0.3)."""
-    s = settings(o)
+    from ibframe.errors import SceneError
+    try:
+        s = settings(o)        # its automatic dt builds the scene once
+    except SceneError as exc:
+        base = QUICK if o.quick else DEFAULT
+        raise OptionError(f"--points {o.points or base['points']}, --confinement "
+                          f"{o.confinement or base['confinement']:g} (--solver {o.solver}): the "
+                          f"run's scene is refused: {exc}") from None
     if s["t_end"] < s["dt"]:
         raise OptionError(f"--t-end {s['t_end']:g} s is shorter than one time step "
                           f"({s['dt']:g} s): --t-end must be >= the step")

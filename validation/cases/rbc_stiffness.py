@@ -13,15 +13,16 @@ the 'reduced' preset (``structures.membrane.RBC_PRESETS``).
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 
 import numpy as np
 
-from ibframe.errors import IbframeWarning, SimulationError
+from ibframe.errors import IbframeWarning
 
-from ..base import Case, Integer, Reals, Real, SolverName, Switch, Threads, options, plan_steps
+from ..base import Case, Integer, OutputPath, Reals, Real, RunRows, SolverName, Switch, Threads, \
+    options, plan_steps
 from . import _cell_motion as cm
+from ._common import log_bisect, trial_is_stable
 from . import rbc_shear as rs
 
 #: the tolerance [relative] within which a softer cell counts as converged (the issue's 2 %)
@@ -58,6 +59,10 @@ class Options:
     """Measure each K's largest stable dt by bisection (8 trials). Default true."""
     threads: Threads() = 0
     """Threads (0: automatic). Default 0."""
+    rows: OutputPath() = None
+    """JSON-lines file that keeps each run as it ends; rerun with the same file and the runs
+    already in it are read back, not repeated (what a killed sweep resumes from). Default:
+    none."""
 
 
 def _shear_options(o: Options, K: float, spacing: float) -> rs.Options:
@@ -72,8 +77,6 @@ def largest_stable_dt(so: rs.Options, steps: int, iterations: int = 8) -> dict:
     from ibframe.scene import load_scene
     from ibframe.simulation import build
 
-    from ..base import run_sim
-
     s = rs.settings(so)
     raw = rs.scene(so, s)
     with warnings.catch_warnings():
@@ -84,33 +87,18 @@ def largest_stable_dt(so: rs.Options, steps: int, iterations: int = 8) -> dict:
         trial = cm.shear_scene("trial", so.solver, so.shear_rate, s["points"], s["confinement"],
                                steps * dt, dt, s["cell"], so.delta, so.threads)
         trial.setdefault("ib", {})["guard_interval"] = 10
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", IbframeWarning)
-            sim = build(load_scene(trial))
-        a0 = sim.cells.areas(sim.structures.X)[0]
-        try:
-            with np.errstate(all="ignore"):
-                run_sim(sim, f"stability dt={dt:.3g}")
-        except SimulationError:
-            return False
-        a1 = sim.cells.areas(sim.structures.X)[0]
-        return bool(np.isfinite(a1) and abs(a1 / a0 - 1) < 0.1)
+        return trial_is_stable(trial, f"stability dt={dt:.3g}")
 
-    a, b = est / 30, est * 3
-    for _ in range(iterations):
-        m = math.sqrt(a * b)
-        if stable(m):
-            a = m
-        else:
-            b = m
+    a, b = log_bisect(stable, est / 30, est * 3, iterations)
     return {"dt_max_s": a, "bracket": [a, b], "estimate_s": est, "trial_steps": steps}
 
 
 def run(o: Options) -> dict:
     rows, spacing_rows = [], []
+    kept = RunRows(o.rows)
     Ks = sorted(o.area_moduli, reverse=True)
     for K in Ks:
-        rows.append(_one(o, K, o.marker_spacings[0], stability=o.measure_stability))
+        rows.append(_one(o, K, o.marker_spacings[0], o.measure_stability, kept))
     ref = rows[0]
     for r in rows:
         r["relative_to_stiffest"] = {k: _rel(r[k], ref[k]) for k in COMPARED}
@@ -121,14 +109,16 @@ def run(o: Options) -> dict:
     for sp in o.marker_spacings:
         same = [r for r in rows if r["K_dyn_cm"] == o.spacing_modulus
                 and sp == o.marker_spacings[0]]
-        spacing_rows.append(dict(same[0]) if same else _one(o, o.spacing_modulus, sp, False))
+        spacing_rows.append(dict(same[0]) if same else _one(o, o.spacing_modulus, sp, False,
+                                                                kept))
     base = spacing_rows[0]
     for r in spacing_rows:
         r["relative_to_first"] = {k: _rel(r[k], base[k]) for k in COMPARED}
     return {"case": "rbc-stiffness", "solver": o.solver, "points": o.points,
             "shear_rate_1_s": o.shear_rate, "tolerance": TOLERANCE, "runs": rows,
             "softest_within_tolerance_dyn_cm": softest["K_dyn_cm"] if softest else None,
-            "spacing_runs": spacing_rows, "spacing_modulus_dyn_cm": o.spacing_modulus}
+            "spacing_runs": spacing_rows, "spacing_modulus_dyn_cm": o.spacing_modulus,
+            "runs_read_back": kept.reused}
 
 
 def _rel(a, b):
@@ -144,8 +134,13 @@ _KEEP = ("regime", "inclination_deg", "swing_deg", "axis_ratio", "axis_ratio_mom
          "shear_rate_measured_1_s", "warnings", "turned_deg")
 
 
-def _one(o: Options, K: float, spacing: float, stability: bool) -> dict:
+def _one(o: Options, K: float, spacing: float, stability: bool, kept: RunRows) -> dict:
     so = _shear_options(o, K, spacing)
+    key = {"run": {k: v for k, v in dataclasses.asdict(so).items() if k != "threads"},
+           "stability_steps": o.stability_steps if stability else None}
+    row = kept.get(key)
+    if row is not None:
+        return dict(row)
     s = rs.settings(so)
     raw = rs.scene(so, s)
     from ibframe.scene import load_scene, steps_of
@@ -160,7 +155,7 @@ def _one(o: Options, K: float, spacing: float, stability: bool) -> dict:
                                                          / series["perimeter"][0] - 1)))
     if stability:
         row["stability"] = largest_stable_dt(so, o.stability_steps)
-    return row
+    return dict(kept.put(key, row))
 
 
 def summary(r: dict) -> list[str]:

@@ -11,15 +11,14 @@ import dataclasses
 import math
 import warnings
 
-import numpy as np
 
-from ibframe.errors import IbframeWarning, SimulationError
+from ibframe.errors import IbframeWarning
 from ibframe.scene import load_scene
 from ibframe.simulation import build
 
-from ..base import (Case, Integer, SchemeNames, SolverName, all_schemes, options, plan_steps,
-                    run_sim)
-from ._common import CF2010_H, CF2010_SHEAR_RATE, check_scenes, shear_cell_scene
+from ..base import Case, Integer, SchemeNames, SolverName, all_schemes, options, plan_steps
+from ._common import (CF2010_H, CF2010_SHEAR_RATE, check_scenes, log_bisect, shear_cell_scene,
+                      trial_is_stable)
 
 #: the bisection bracket [s]; its top is the dt of Crowl & Fogelson 2010, so "stable at the top"
 #: means the paper's dt is stable
@@ -65,18 +64,9 @@ def _build(scene: dict):
 
 def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus=None, label=None) -> bool:
     """A single red cell (:func:`stiff_scene`) in shear (1100 1/s) at h = 1/7 um: stable if
-    ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %. A
-    guard's error (any SimulationError of the trial) means unstable: a blow-up is what a trial
-    looks for, so it never ends the case. ``label``: the run's name in a progress bar."""
-    sim = _build(stiff_scene(solver, scheme, dt, steps, area_modulus))
-    a0 = sim.cells.diagnostics(sim.structures.X)["area"][0]
-    try:
-        with np.errstate(all="ignore"):
-            run_sim(sim, label)
-            a1 = sim.cells.diagnostics(sim.structures.X)["area"][0]
-    except SimulationError:
-        return False
-    return bool(np.isfinite(a1) and abs(a1 / a0 - 1) < 0.1)
+    ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %
+    (:func:`validation.cases._common.trial_is_stable`)."""
+    return trial_is_stable(stiff_scene(solver, scheme, dt, steps, area_modulus), label)
 
 
 def check(o: Options) -> None:
@@ -105,13 +95,9 @@ def run(o: Options) -> dict:
                          "c": b / scale, "c_inertial": b / inertial, "seed_dt_stable": True})
             plan_steps(-o.iterations * steps)      # no bisection needed
             continue
-        for _ in range(o.iterations):
-            mid = math.sqrt(a * b)
-            if stiff_run_is_stable(solver, scheme, mid, steps,
-                                   label=f"{solver} {scheme} dt={mid:.3g}"):
-                a = mid
-            else:
-                b = mid
+        a, b = log_bisect(lambda dt: stiff_run_is_stable(solver, scheme, dt, steps,
+                                                         label=f"{solver} {scheme} dt={dt:.3g}"),
+                          a, b, o.iterations)
         rows.append({"scheme": scheme, "dt_max_s": a, "bracket": [a, b], "c": a / scale,
                      "c_inertial": a / inertial, "seed_dt_stable": False,
                      "seed_dt_over_limit": CF2010_DT / a})

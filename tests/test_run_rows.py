@@ -1,0 +1,49 @@
+"""RunRows (validation.base): the finished runs of a many-run case are kept as they end and read
+back by a rerun with the same file, so a killed sweep resumes instead of starting over."""
+import json
+
+import pytest
+
+from validation.base import RunRows
+from validation.cases import _cell_motion as cm
+from validation.cases import rbc_regimes
+
+
+def test_rows_are_kept_and_read_back_by_key(tmp_path):
+    f = tmp_path / "rows.jsonl"
+    kept = RunRows(str(f))
+    kept.put({"K": 4.0, "points": 30}, {"inclination_deg": 16.7, "series": (1.0, 2.0)})
+    kept.put({"K": 0.8, "points": 30}, {"inclination_deg": 13.5})
+    with open(f, "a") as fh:                      # a line cut short by a kill
+        fh.write('{"key": {"K": 0.16}, "row": {"incl')
+    again = RunRows(str(f))
+    assert again.get({"points": 30, "K": 4.0}) == {"inclination_deg": 16.7, "series": [1.0, 2.0]}
+    assert again.get({"K": 0.8, "points": 30}) == {"inclination_deg": 13.5}
+    assert again.get({"K": 0.16}) is None         # the cut line is not a result
+    assert again.get({"K": 4.0, "points": 40}) is None
+    assert again.reused == 2
+    assert len(f.read_text().splitlines()) == 3
+    assert RunRows(None).get({"K": 4.0}) is None
+
+
+def test_a_rerun_of_rbc_regimes_reads_its_runs_back(tmp_path, monkeypatch):
+    """Two tiny runs (10 points, strain 0.05), then the same command again: no simulation is
+    made (run_cell would raise) and the rows are the same."""
+    f = tmp_path / "rows.jsonl"
+    o = rbc_regimes.Options(bending_moduli=(2e-12, 1e-10), shear_rates=(1200.0,), strain=0.05,
+                            points=10, threads=1, rows=str(f))
+    first = rbc_regimes.run(o)
+    assert first["runs_read_back"] == 0
+    assert len(f.read_text().splitlines()) == 2
+
+    def no_run(*a, **k):
+        raise AssertionError("a kept run was made again")
+
+    monkeypatch.setattr(cm, "run_cell", no_run)
+    second = rbc_regimes.run(o)
+    assert second["runs_read_back"] == 2
+    strip = lambda rows: json.loads(json.dumps(rows, default=float))  # noqa: E731
+    for a, b in zip(strip(first["runs"]), second["runs"]):
+        assert a["regime"] == b["regime"]
+        assert a["turned_deg"] == pytest.approx(b["turned_deg"], rel=0, abs=0)
+        assert a["steps"] == b["steps"]
