@@ -1,0 +1,180 @@
+"""Whole-blood statistics of a channel run: the cell-free layer near each wall and the platelets'
+lateral distribution with its near-wall excess (Crowl & Fogelson 2010, section 4.2, Figs. 6-10).
+
+Everything here takes plain arrays (marker positions, per-cell offsets, centroids) in SI units,
+so it reads a live simulation and an HDF5 output alike. The channel's walls are at y = y_bottom
+and y = y_top [m]; x is periodic with length Lx [m].
+
+**Cell-free layer** (:func:`cell_free_layer`), by the two definitions the seed discusses
+(section 4.2; it reads its own Fig. 6 by the first and Bagchi's 2007 channel by the second):
+
+* ``membrane``: the channel is cut into x-slabs of width ``slab``; in each, the distance from
+  the wall to the nearest red-cell membrane point is the local thickness; the layer is the mean
+  over the slabs that hold red-cell markers (the fraction that hold none is reported);
+* ``centres``: the same with the red cells' centroids instead of their markers, over slabs of
+  width ``centre_slab`` (a cell diameter by default: about one centre per slab near the wall).
+
+**Near-wall excess** (:func:`near_wall_excess`): the platelets' centroid positions, folded onto
+the distance d from the nearer wall (both walls pooled, as the seed's Fig. 9 histograms are
+symmetric), histogrammed over [0, W/2]; the concentration is normalised by its mean over the
+channel's central third (d >= W/3), so 1 is the centre's concentration; the excess is the peak
+concentration outside that central third over the centre's, and the peak's distance from the
+wall is its bin's centre. Confidence intervals by bootstrap over *units* (one unit: one
+platelet's samples in one run): samples of one platelet over time are correlated, so resampling
+single samples would understate the spread.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: the red cell's diameter in Crowl & Fogelson 2010 (Table I: 7.82 um) [m]: the default slab of
+#: the centres definition
+RBC_DIAMETER = 7.82e-6
+
+
+def cell_centroids(X: np.ndarray, offsets: np.ndarray, Lx: float) -> np.ndarray:
+    """(ncells, 2) centroids [m] of the cells' marker polygons (X: (N, 2) positions [m], cell i's
+    markers X[offsets[i]:offsets[i + 1]]), each cell unwrapped across the periodic x boundary
+    (length Lx) before averaging and the result wrapped into [0, Lx). Polygon (area) centroids,
+    not marker means, so uneven marker spacing does not bias them."""
+    X = np.asarray(X, dtype=float)
+    out = np.empty((len(offsets) - 1, 2))
+    for i in range(len(offsets) - 1):
+        P = X[offsets[i]:offsets[i + 1]].copy()
+        P[:, 0] = P[0, 0] + (P[:, 0] - P[0, 0] + Lx / 2) % Lx - Lx / 2
+        x, y = P[:, 0], P[:, 1]
+        xn, yn = np.roll(x, -1), np.roll(y, -1)
+        cross = x * yn - xn * y
+        A = cross.sum() / 2
+        if abs(A) < 1e-30:
+            out[i] = P.mean(axis=0)
+        else:
+            out[i] = ((x + xn) * cross).sum() / (6 * A), ((y + yn) * cross).sum() / (6 * A)
+    out[:, 0] %= Lx
+    return out
+
+
+def _slab_min(x: np.ndarray, d: np.ndarray, Lx: float, slab: float) -> tuple[np.ndarray, int]:
+    """Per x-slab (width about ``slab``, a whole number of slabs across Lx), the smallest d of
+    the points in it; NaN where a slab holds none. Returns (minima, number of slabs)."""
+    n = max(1, int(round(Lx / slab)))
+    k = np.minimum((np.mod(x, Lx) / Lx * n).astype(int), n - 1)
+    m = np.full(n, np.inf)
+    np.minimum.at(m, k, d)
+    m[~np.isfinite(m)] = np.nan
+    return m, n
+
+
+def cell_free_layer(X: np.ndarray, offsets: np.ndarray, rbc: np.ndarray, y_bottom: float,
+                    y_top: float, Lx: float, slab: float = 1e-6,
+                    centre_slab: float = RBC_DIAMETER) -> dict:
+    """The cell-free-layer thickness [m] near each wall by both definitions (module docstring).
+
+    X : (N, 2) marker positions [m]; offsets : (ncells + 1,) marker offsets of the cells;
+    rbc : (ncells,) bool, which cells are red cells; y_bottom, y_top : the walls [m]; Lx : the
+    periodic length [m]; slab, centre_slab : x-slab widths [m] of the two definitions.
+
+    Returns {"membrane": {"bottom", "top"}, "centres": {"bottom", "top"} (m, NaN when no red
+    cell is in the channel), "empty_slabs": {"membrane", "centres"} (the fraction of slabs that
+    hold no red-cell point at all: left out of the means), "slabs": {"membrane", "centres"}}."""
+    X = np.asarray(X, dtype=float)
+    offsets = np.asarray(offsets)
+    rbc = np.asarray(rbc, dtype=bool)
+    if len(rbc) != len(offsets) - 1:
+        raise ValueError(f"rbc has {len(rbc)} entries for {len(offsets) - 1} cells")
+    if not y_top > y_bottom:
+        raise ValueError(f"y_top {y_top!r} must be above y_bottom {y_bottom!r}")
+    idx = np.concatenate([np.arange(offsets[i], offsets[i + 1]) for i in np.flatnonzero(rbc)]) \
+        if rbc.any() else np.zeros(0, dtype=int)
+    P = X[idx]
+    C = cell_centroids(X, offsets, Lx)[rbc] if rbc.any() else np.zeros((0, 2))
+    out = {"membrane": {}, "centres": {}, "empty_slabs": {}, "slabs": {}}
+    for name, pts, width in (("membrane", P, slab), ("centres", C, centre_slab)):
+        if len(pts) == 0:
+            out[name] = {"bottom": float("nan"), "top": float("nan")}
+            out["empty_slabs"][name] = 1.0
+            out["slabs"][name] = max(1, int(round(Lx / width)))
+            continue
+        lo, n = _slab_min(pts[:, 0], pts[:, 1] - y_bottom, Lx, width)
+        hi, _ = _slab_min(pts[:, 0], y_top - pts[:, 1], Lx, width)
+        out[name] = {"bottom": float(np.nanmean(lo)), "top": float(np.nanmean(hi))}
+        out["empty_slabs"][name] = float(np.mean(np.isnan(lo)))
+        out["slabs"][name] = n
+    return out
+
+
+def wall_distance(y: np.ndarray, y_bottom: float, y_top: float) -> np.ndarray:
+    """Distance [m] of each y from the nearer wall (the fold of the channel about its centre)."""
+    y = np.asarray(y, dtype=float)
+    return np.minimum(y - y_bottom, y_top - y)
+
+
+def folded_concentration(d: np.ndarray, half_width: float, bins: int,
+                         weights: "np.ndarray | None" = None) -> tuple[np.ndarray, np.ndarray]:
+    """(bin centres [m], concentration) of the wall distances d over [0, half_width] in
+    ``bins`` equal bins, normalised by the mean over the bins in the channel's central third
+    (the middle third of the full width: d >= 2/3 half_width): 1 is the centre's
+    concentration. NaN throughout when the central third is empty."""
+    edges = np.linspace(0.0, half_width, bins + 1)
+    counts, _ = np.histogram(np.clip(d, 0.0, half_width), bins=edges, weights=weights)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    central = centres >= half_width / 3 * 2
+    ref = counts[central].mean() if central.any() else 0.0
+    conc = counts / ref if ref > 0 else np.full(bins, np.nan)
+    return centres, conc
+
+
+def _excess(d_units: list, half_width: float, bins: int, weights=None) -> tuple[float, float,
+                                                                            np.ndarray]:
+    d = np.concatenate(d_units) if d_units else np.zeros(0)
+    w = np.concatenate(weights) if weights is not None else None
+    c, conc = folded_concentration(d, half_width, bins, w)
+    outside = c < half_width / 3 * 2
+    if not np.isfinite(conc).all() or not outside.any():
+        return float("nan"), float("nan"), conc
+    k = int(np.argmax(np.where(outside, conc, -np.inf)))
+    return float(conc[k]), float(c[k]), conc
+
+
+def near_wall_excess(units: list, y_bottom: float, y_top: float, bins: int = 25,
+                     n_boot: int = 2000, confidence: float = 0.95,
+                     seed: "int | None" = 0) -> dict:
+    """The platelets' near-wall excess with bootstrap confidence intervals (module docstring).
+
+    units : list of 1-D arrays, each one platelet's centroid y [m] sampled over the averaging
+    window of one run (any number of samples; each unit is weighted by 1/len so that every
+    platelet counts once). bins : histogram bins over the half-width. n_boot : bootstrap
+    resamples of the units. confidence : the interval's level.
+
+    Returns {"bin_centres_m" (bins,), "concentration" (bins,), "excess_ratio", "peak_distance_m",
+    "excess_ratio_ci" [lo, hi], "peak_distance_ci_m" [lo, hi], "concentration_ci" (2, bins),
+    "units", "samples", "n_boot", "confidence"}."""
+    if not units:
+        raise ValueError("near_wall_excess needs at least one platelet's samples")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence {confidence!r} must be between 0 and 1")
+    half = (y_top - y_bottom) / 2
+    d_units = [wall_distance(np.atleast_1d(u), y_bottom, y_top) for u in units]
+    w_units = [np.full(len(u), 1.0 / len(u)) for u in d_units]
+    ratio, peak, conc = _excess(d_units, half, bins, w_units)
+    rng = np.random.default_rng(seed)
+    n = len(d_units)
+    ratios, peaks, concs = [], [], []
+    for _ in range(n_boot):
+        pick = rng.integers(0, n, n)
+        r, p, c = _excess([d_units[i] for i in pick], half, bins, [w_units[i] for i in pick])
+        ratios.append(r)
+        peaks.append(p)
+        concs.append(c)
+    q = [(1 - confidence) / 2 * 100, (1 + confidence) / 2 * 100]
+    ratios, peaks, concs = np.asarray(ratios), np.asarray(peaks), np.asarray(concs)
+    ok = np.isfinite(ratios)
+    centres = folded_concentration(np.zeros(0), half, bins)[0]
+    return {"bin_centres_m": centres, "concentration": conc, "excess_ratio": ratio,
+            "peak_distance_m": peak,
+            "excess_ratio_ci": np.percentile(ratios[ok], q).tolist() if ok.any() else [None] * 2,
+            "peak_distance_ci_m": np.percentile(peaks[ok], q).tolist() if ok.any() else [None] * 2,
+            "concentration_ci": np.nanpercentile(concs, q, axis=0) if ok.any()
+            else np.full((2, bins), np.nan),
+            "units": n, "samples": int(sum(len(u) for u in d_units)), "n_boot": n_boot,
+            "confidence": confidence}

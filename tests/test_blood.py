@@ -1,0 +1,138 @@
+"""Whole-blood statistics (ibframe.blood) against geometry whose answer is known exactly and
+against samples drawn from a known platelet distribution."""
+import numpy as np
+import pytest
+
+from ibframe.blood import (cell_centroids, cell_free_layer, folded_concentration,
+                           near_wall_excess, wall_distance)
+
+W, LX = 50e-6, 40e-6
+
+
+def circle(cx, cy, r, n=200):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.c_[cx + r * np.cos(t), cy + r * np.sin(t)]
+
+
+def cells(*shapes):
+    X = np.vstack(shapes)
+    offsets = np.cumsum([0] + [len(s) for s in shapes])
+    return X, offsets
+
+
+def test_centroids_of_polygons_across_the_periodic_boundary():
+    """A circle centred on x = 0 (half of it wrapped to x near Lx) has its centroid at x = 0;
+    an unevenly sampled circle still has its geometric centre (a marker mean would not)."""
+    a = circle(0.0, 10e-6, 3e-6)
+    a[:, 0] %= LX
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False) ** 2 / (2 * np.pi)   # crowded near t=0
+    b = np.c_[20e-6 + 2e-6 * np.cos(t), 30e-6 + 2e-6 * np.sin(t)]
+    X, off = cells(a, b)
+    C = cell_centroids(X, off, LX)
+    assert np.min(np.abs(C[0, 0] - np.array([0.0, LX]))) < 1e-12
+    assert C[0, 1] == pytest.approx(10e-6, abs=1e-12)
+    assert C[1] == pytest.approx([20e-6, 30e-6], abs=2e-10)
+    assert abs(b.mean(axis=0)[0] - 20e-6) > 1e-7      # the marker mean is biased
+
+
+def rect(x0, x1, y0, y1, step=0.05e-6):
+    """A counter-clockwise rectangle outline with markers every ``step`` along its edges."""
+    nx, ny = int(round((x1 - x0) / step)), int(round((y1 - y0) / step))
+    xs, ys = np.linspace(x0, x1, nx, endpoint=False), np.linspace(y0, y1, ny, endpoint=False)
+    return np.vstack([np.c_[xs, np.full(nx, y0)], np.c_[np.full(ny, x1), ys],
+                      np.c_[x1 - (xs - x0), np.full(nx, y1)], np.c_[np.full(ny, x0), y1 - (ys - y0)]])
+
+
+def test_cell_free_layer_of_cells_placed_at_known_wall_distances():
+    """A row of 4 x 4 um squares side by side along the whole length, their flat bottoms 3 um
+    above the bottom wall, and a row whose tops are 5 um below the top wall: by membranes the
+    layers are 3 and 5 um in every slab; by centres 5 and 7 um. A platelet nearer the wall
+    does not count."""
+    shapes = [rect(x + 0.01e-6, x + 3.99e-6, 3e-6, 7e-6) for x in np.arange(0, LX, 4e-6)]
+    shapes += [rect(x + 0.01e-6, x + 3.99e-6, W - 9e-6, W - 5e-6)
+               for x in np.arange(0, LX, 4e-6)]
+    shapes.append(circle(10e-6, 1.5e-6, 1e-6))          # a platelet 0.5 um off the wall
+    X, off = cells(*shapes)
+    rbc = np.r_[np.ones(len(shapes) - 1, bool), False]
+    got = cell_free_layer(X, off, rbc, 0.0, W, LX, slab=0.5e-6, centre_slab=4e-6)
+    assert got["membrane"]["bottom"] == pytest.approx(3e-6, abs=1e-12)
+    assert got["membrane"]["top"] == pytest.approx(5e-6, abs=1e-12)
+    assert got["centres"]["bottom"] == pytest.approx(5e-6, abs=1e-12)
+    assert got["centres"]["top"] == pytest.approx(7e-6, abs=1e-12)
+    assert got["empty_slabs"] == {"membrane": 0.0, "centres": 0.0}
+    assert got["slabs"] == {"membrane": 80, "centres": 10}
+
+
+def test_cell_free_layer_averages_over_x_and_reports_empty_slabs():
+    """Two 1.6 x 2 um cells, 2 and 6 um from the bottom wall, in different parts of the
+    channel: with 1 um slabs each covers two, so the membrane layer is (2 + 2 + 6 + 6) / 4 um;
+    with 8 um slabs the centres layer is the mean of the two slabs holding them, (3 + 7) / 2
+    um; slabs with no red cell are left out and counted (3 of 5)."""
+    X, off = cells(rect(3.2e-6, 4.8e-6, 2e-6, 4e-6), rect(23.2e-6, 24.8e-6, 6e-6, 8e-6))
+    got = cell_free_layer(X, off, np.array([True, True]), 0.0, W, LX, slab=1e-6,
+                          centre_slab=8e-6)
+    assert got["membrane"]["bottom"] == pytest.approx(4e-6, abs=1e-12)
+    assert got["empty_slabs"]["membrane"] == pytest.approx(36 / 40)
+    assert got["centres"]["bottom"] == pytest.approx(5e-6, abs=1e-12)
+    assert got["empty_slabs"]["centres"] == pytest.approx(3 / 5)
+
+
+def test_no_red_cells_gives_nan_and_bad_arguments_are_refused():
+    X, off = cells(circle(5e-6, 5e-6, 1e-6))
+    got = cell_free_layer(X, off, np.array([False]), 0.0, W, LX)
+    assert np.isnan(got["membrane"]["bottom"]) and got["empty_slabs"]["membrane"] == 1.0
+    with pytest.raises(ValueError, match="rbc has 2 entries for 1 cells"):
+        cell_free_layer(X, off, np.array([True, False]), 0.0, W, LX)
+    with pytest.raises(ValueError, match="must be above"):
+        cell_free_layer(X, off, np.array([True]), W, 0.0, LX)
+    with pytest.raises(ValueError, match="at least one platelet"):
+        near_wall_excess([], 0.0, W)
+
+
+def test_uniform_platelets_show_no_excess():
+    """Platelets spread uniformly across the channel: concentration 1 in every bin within the
+    sampling noise, the excess ratio's interval contains 1."""
+    rng = np.random.default_rng(1)
+    units = [rng.uniform(0, W, 50) for _ in range(400)]
+    r = near_wall_excess(units, 0.0, W, bins=10, n_boot=300, seed=2)
+    assert np.allclose(r["concentration"], 1.0, atol=0.1)
+    lo, hi = r["excess_ratio_ci"]
+    assert lo <= 1.0 + 0.05 and r["excess_ratio"] < 1.15 and hi < 1.25
+
+
+def test_a_known_near_wall_peak_is_found_with_its_height_and_place():
+    """Platelet wall distances drawn from a density that is 3x the centre's in [2, 4) um from
+    the wall and 1 elsewhere (both walls): with 10 bins of 2.5 um, the bin [2.5, 5) um holds
+    the 3x band over 1.5 of its 2.5 um: expected concentration (1.5 x 3 + 1 x 1) / 2.5 = 2.2
+    at 3.75 um; the 95 % interval contains it and is narrower than 0.4."""
+    rng = np.random.default_rng(3)
+    half = W / 2
+
+    def draw(n):
+        d = []
+        while len(d) < n:
+            x = rng.uniform(0, half, n)
+            keep = rng.uniform(0, 3, n) < np.where((x >= 2e-6) & (x < 4e-6), 3.0, 1.0)
+            d.extend(x[keep])
+        d = np.asarray(d[:n])
+        top = rng.random(n) < 0.5
+        return np.where(top, W - d, d)
+
+    units = [draw(20) for _ in range(1500)]
+    r = near_wall_excess(units, 0.0, W, bins=10, n_boot=300, seed=4)
+    assert r["peak_distance_m"] == pytest.approx(3.75e-6)
+    assert r["excess_ratio"] == pytest.approx(2.2, abs=0.15)
+    lo, hi = r["excess_ratio_ci"]
+    assert lo < 2.2 < hi and hi - lo < 0.4
+    assert r["units"] == 1500 and r["samples"] == 30000
+
+
+def test_every_platelet_counts_once_whatever_its_samples():
+    """Two platelets, one sampled 100 times near the wall and one once at the centre: with
+    units weighted 1/len each contributes the same total weight."""
+    units = [np.full(100, 1e-6), np.array([W / 2])]
+    c, conc = folded_concentration(wall_distance(np.r_[units[0], units[1]], 0.0, W), W / 2, 2,
+                                   np.r_[np.full(100, 0.01), 1.0])
+    assert conc[0] == pytest.approx(1.0) and conc[-1] == pytest.approx(1.0)
+    r = near_wall_excess(units, 0.0, W, bins=2, n_boot=10)
+    assert r["excess_ratio"] == pytest.approx(1.0)
