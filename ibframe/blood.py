@@ -178,3 +178,45 @@ def near_wall_excess(units: list, y_bottom: float, y_top: float, bins: int = 25,
             else np.full((2, bins), np.nan),
             "units": n, "samples": int(sum(len(u) for u in d_units)), "n_boot": n_boot,
             "confidence": confidence}
+
+
+def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) -> dict:
+    """The cell-free layer and the platelets' lateral positions in every saved frame of a run's
+    HDF5 output (``/markers/X``, ``/cells/kind``, ``/cells/offsets``; walls at y = 0 and
+    y = domain.width of the scene stored with it).
+
+    Returns {"t" (frames,) [s], "cfl_membrane_bottom", "cfl_membrane_top", "cfl_centres_bottom",
+    "cfl_centres_top" (frames,) [m], "platelet_y" (frames, n_platelets) [m] (polygon
+    centroids), "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
+    import json
+
+    import h5py
+    with h5py.File(path, "r") as f:
+        if "markers" not in f:
+            raise ValueError(f"{str(path)!r} has no cells (no /markers group)")
+        dom = json.loads(f.attrs["scene"])["domain"]
+        X = f["markers/X"][...]
+        kinds = [k.decode() for k in f["cells/kind"][...]]
+        offsets = f["cells/offsets"][...]
+        t = f["frames/time"][:len(X)]
+    from .units import parse_quantity
+    if dom.get("y_boundary", "walls") != "walls":
+        raise ValueError(f"{str(path)!r}: a periodic box has no walls, so no cell-free layer")
+    W = parse_quantity(dom["width"], "length") if isinstance(dom["width"], str) \
+        else float(dom["width"])
+    L = parse_quantity(dom["length"], "length") if isinstance(dom["length"], str) \
+        else float(dom["length"])
+    rbc = np.array([k == "rbc" for k in kinds])
+    plt_ = np.array([k == "platelet" for k in kinds])
+    out = {k: np.full(len(X), np.nan) for k in ("cfl_membrane_bottom", "cfl_membrane_top",
+                                                 "cfl_centres_bottom", "cfl_centres_top")}
+    out["platelet_y"] = np.full((len(X), int(plt_.sum())), np.nan)
+    for n, Xn in enumerate(X):
+        c = cell_free_layer(Xn, offsets, rbc, 0.0, W, L, slab, centre_slab)
+        for d in ("membrane", "centres"):
+            for w in ("bottom", "top"):
+                out[f"cfl_{d}_{w}"][n] = c[d][w]
+        if plt_.any():
+            out["platelet_y"][n] = cell_centroids(Xn, offsets, L)[plt_, 1]
+    out.update(t=t, width_m=W, length_m=L)
+    return out

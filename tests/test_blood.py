@@ -136,3 +136,40 @@ def test_every_platelet_counts_once_whatever_its_samples():
     assert conc[0] == pytest.approx(1.0) and conc[-1] == pytest.approx(1.0)
     r = near_wall_excess(units, 0.0, W, bins=2, n_boot=10)
     assert r["excess_ratio"] == pytest.approx(1.0)
+
+
+def test_blood_series_reads_a_run_output(tmp_path):
+    """A short LBM run with one red cell and one platelet: the series read from the HDF5 file
+    equal the statistics of the simulation's own marker positions at the last frame (to
+    round-off), and the first frame's membrane layer is the rest shape's lowest point."""
+    import warnings
+
+    from ibframe.blood import blood_series
+    from ibframe.scene import load_scene
+    from ibframe.simulation import build
+    raw = {"name": "blood", "solver": "lbm",
+           "domain": {"length": "20 um", "width": "20 um", "h": "0.5 um"},
+           "fluid": {"viscosity": "1.2 cP"},
+           "flow": {"drive": "couette", "top_wall_velocity": "1 mm/s",
+                    "bottom_wall_velocity": "-1 mm/s"},
+           "time": {"dt": "1e-7 s", "duration": "2e-6 s"},
+           "output": {"directory": str(tmp_path), "interval": "1e-6 s", "profile_plot": False},
+           "cells": [{"kind": "rbc", "preset": "reduced", "center": ["10 um", "6 um"]},
+                     {"kind": "platelet", "center": ["4 um", "15 um"]}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = build(load_scene(raw))
+        X0 = sim.structures.X[sim.structures.slice(sim.structures.structures.index(sim.cells))]
+        low0 = X0[sim.cells.cell_slice(0), 1].min()
+        sim.run()
+    X = sim.structures.X[sim.structures.slice(sim.structures.structures.index(sim.cells))]
+    s = blood_series(tmp_path / "blood.h5")
+    assert len(s["t"]) == 3 and s["t"][-1] == pytest.approx(2e-6)
+    off = sim.cells.body_offsets()
+    ref = cell_free_layer(X, off, np.array([True, False]), 0.0, 20e-6, 20e-6)
+    assert s["cfl_membrane_bottom"][-1] == pytest.approx(ref["membrane"]["bottom"], rel=1e-12)
+    assert s["cfl_centres_top"][-1] == pytest.approx(ref["centres"]["top"], rel=1e-12)
+    assert s["platelet_y"][-1, 0] == pytest.approx(cell_centroids(X, off, 20e-6)[1, 1],
+                                                   rel=1e-12)
+    # slabs that hold the cell's lowest arc: the mean is at or above the lowest point
+    assert low0 <= s["cfl_membrane_bottom"][0] < low0 + 1e-6
