@@ -51,6 +51,10 @@ class Options:
     tumbles where at 30 and 40 it tank-treads)."""
     t_end: rs._optional(rs.Time(gt=0)) = None
     """Simulated time of each run. Default 60 ms."""
+    dt: rs._optional(rs.Time(gt=0)) = None
+    """One time step for every run, e.g. '20 ns' (it must be below the stiffest K's limit), so
+    that the runs differ in K alone. Default: each K's own automatic dt (rbc-shear's: 0.7 of
+    its explicit-IB limit, at most the seed's tau), what a run with that K would use."""
     shear_rate: Real(gt=0, le=1e5) = 1200.0
     """Shear rate [1/s]. Default 1200."""
     stability_steps: Integer(ge=100) = 2000
@@ -68,7 +72,7 @@ class Options:
 def _shear_options(o: Options, K: float, spacing: float) -> rs.Options:
     return rs.Options(solver=o.solver, points=o.points, t_end=o.t_end or 0.06, confinement=5.0,
                       shear_rate=o.shear_rate, area_modulus=K, marker_spacing=spacing,
-                      threads=o.threads)
+                      dt=o.dt, threads=o.threads)
 
 
 def largest_stable_dt(so: rs.Options, steps: int, iterations: int = 8) -> dict:
@@ -158,6 +162,15 @@ def _one(o: Options, K: float, spacing: float, stability: bool, kept: RunRows) -
     return dict(kept.put(key, row))
 
 
+def check(o: Options) -> None:
+    """Refuse, before any work, what rbc-shear would refuse for any of the runs (a --dt above
+    the stiffest K's limit, a grid the solver cannot plan, ...)."""
+    for K in o.area_moduli:
+        rs.check(_shear_options(o, K, o.marker_spacings[0]))
+    for sp in o.marker_spacings[1:]:
+        rs.check(_shear_options(o, o.spacing_modulus, sp))
+
+
 def summary(r: dict) -> list[str]:
     lines = [f"  {r['solver']}, {r['points']} points, {r['shear_rate_1_s']:g} 1/s:"]
     for x in r["runs"]:
@@ -189,4 +202,4 @@ def figure(result: dict, path) -> list:
 
 CASE = Case("rbc-stiffness", "the single red cell over the area modulus K (and the marker "
             "spacing): how the answer converges as K/G grows, beside each K's stable dt",
-            Options, run, summary, figure)
+            Options, run, summary, figure, check)
