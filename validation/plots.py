@@ -271,10 +271,11 @@ def plot_rbc_regimes(results: list, path) -> Path:
         for regime, m in marks.items():
             rr = [r for r in res["runs"] if r["regime"] == regime]
             if rr:
+                style = {"facecolors": "none", "edgecolors": colour} if m == "o" else \
+                    {"color": colour}           # 'x' and '?' are unfilled: one colour
                 ax.scatter([r["bending_modulus_dyn_cm"] * nudge for r in rr],
                            [r["shear_rate_1_s"] for r in rr], marker=m, s=60,
-                           facecolors="none" if m == "o" else colour, edgecolors=colour,
-                           label=f"{res['solver']}: {regime}")
+                           label=f"{res['solver']}: {regime}", **style)
     ax.axvline(results[0].get("sui_transition_dyn_cm", 3e-11), color="k", ls="--", lw=0.8,
                label="Sui et al. (3e-11 dyn cm)")
     ax.set_xscale("log")

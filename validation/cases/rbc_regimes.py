@@ -35,6 +35,8 @@ SUI_TRANSITION_EB = 3e-11
 FULL = {"bending_moduli": (2e-12, 1e-11, 3e-11, 6e-11, 1e-10),
         "shear_rates": (50.0, 150.0, 400.0, 1200.0)}
 QUICK = {"bending_moduli": (2e-12, 3e-11, 1e-10), "shear_rates": (600.0, 1200.0)}
+#: the quick map's grid (the slow tests' reduced set-up, tests/test_rbc_cases.py)
+QUICK_POINTS = 26
 #: the strain gamma t of each run (enough for a tumbling cell to turn through 90 degrees, and
 #: for a tank-treading membrane to go half-way round)
 STRAIN = 20.0
@@ -48,7 +50,7 @@ class Options:
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     quick: Switch() = False
     """The quick map: E_B 2e-12, 3e-11, 1e-10 dyn cm at 600 and 1200 1/s (6 runs) instead of
-    5 x 4. Default false."""
+    5 x 4, on 26 points instead of 30. Default false."""
     bending_moduli: rs._optional(Reals(gt=0, unit="dyn cm", example="2e-12,3e-11,1e-10")) = None
     """E_B values [dyn cm], each once. Default 2e-12,1e-11,3e-11,6e-11,1e-10 (quick: 2e-12,
     3e-11,1e-10)."""
@@ -56,9 +58,10 @@ class Options:
     """Shear rates [1/s], each once. Default 50,150,400,1200 (quick: 600,1200)."""
     strain: Real(gt=0) = STRAIN
     """Strain gamma t of each run. Default 20."""
-    points: Integer(ge=10, le=200) = 30
-    """Lattice points along the cell's axis. Default 30 (h = 0.27 um; at 20 the cell tumbles
-    even at the seed's E_B and 1200 1/s, where at 30 and 40 it tank-treads)."""
+    points: rs._optional(Integer(ge=10, le=200)) = None
+    """Lattice points along the cell's axis. Default 30 (h = 0.27 um), 26 with --quick (h = 0.31
+    um: at 24 the cell tumbles at the seed's E_B and 1200 1/s, at 25 and more it tank-treads;
+    26 costs half of 30)."""
     confinement: Real(ge=1.5, le=20) = 2.5
     """Wall distance over the cell's diameter. Default 2.5 (walls 20 um apart: a quarter of
     rbc-shear's grid)."""
@@ -78,10 +81,15 @@ def grid(o: Options) -> tuple[tuple, tuple]:
     return (o.bending_moduli or base["bending_moduli"], o.shear_rates or base["shear_rates"])
 
 
+def points_of(o: Options) -> int:
+    """The runs' lattice points along the cell's axis (--points, or the default of the map)."""
+    return o.points if o.points is not None else (QUICK_POINTS if o.quick else 30)
+
+
 def _shear_options(o: Options, EB: float, g: float) -> rs.Options:
     K = o.area_modulus if o.area_modulus is not None else \
         RBC_PRESETS[o.preset]["area_modulus"] / 1e-3
-    return rs.Options(solver=o.solver, points=o.points, t_end=o.strain / g, shear_rate=g,
+    return rs.Options(solver=o.solver, points=points_of(o), t_end=o.strain / g, shear_rate=g,
                       preset=o.preset, area_modulus=K * g / 1200.0, bending_modulus=EB,
                       angle_deg=45.0, confinement=o.confinement, threads=o.threads)
 
@@ -143,7 +151,7 @@ def run(o: Options) -> dict:
                      "t_end_s": float(sim.solver.t), "wall_seconds": wall,
                      "simulated_ms_per_wall_hour": 1e3 * sim.solver.t / wall * 3600,
                      "warnings": warns})
-    return {"case": "rbc-regimes", "solver": o.solver, "points": o.points, "strain": o.strain,
+    return {"case": "rbc-regimes", "solver": o.solver, "points": points_of(o), "strain": o.strain,
             "quick": o.quick, "bending_moduli_dyn_cm": list(EBs), "shear_rates_1_s": list(gs),
             "runs": rows, "transition": transition(rows),
             "sui_transition_dyn_cm": SUI_TRANSITION_EB,

@@ -31,10 +31,10 @@ REFERENCES = {
             "source": "Sui et al. 2007 as the seed quotes them (no bending; 'about')"},
 }
 
-#: --quick: coarser, narrower and shorter than the default (30 points along the axis instead of
-#: 40, walls 2.5 diameters apart instead of 5, 40 ms instead of 100 ms; at 20 points the cell
-#: tumbles where at 30 and 40 it tank-treads)
-QUICK = {"points": 30, "t_end": 0.04, "confinement": 2.5}
+#: --quick: coarser, narrower and shorter than the default (26 points along the axis instead of
+#: 40, walls 2.5 diameters apart instead of 5, 40 ms instead of 100 ms; at 24 points and below
+#: the LBM's cell tumbles where at 25 and more it tank-treads: README, "One red cell")
+QUICK = {"points": 26, "t_end": 0.04, "confinement": 2.5}
 DEFAULT = {"points": 40, "t_end": 0.1, "confinement": 5.0}
 
 
@@ -63,7 +63,7 @@ class Options:
     --points, --confinement and --t-end, when given, win. Default false."""
     points: _optional(Integer(ge=10, le=200)) = None
     """Lattice points along the undeformed major axis (10..200): h = 8 um / points. Default 40
-    (the seed's Fig. 5), 30 with --quick."""
+    (the seed's Fig. 5), 26 with --quick."""
     t_end: _optional(Time(gt=0)) = None
     """Simulated time, e.g. '100 ms'. Default 100 ms (40 ms with --quick)."""
     dt: _optional(Time(gt=0)) = None

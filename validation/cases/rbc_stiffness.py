@@ -36,10 +36,11 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     area_moduli: Reals(gt=0, unit="dyn/cm", example="500,100,20,4,0.8", at_least=2,
-                       purpose="area moduli to compare") = (20.0, 4.0, 0.8, 0.16)
+                       purpose="area moduli to compare") = (20.0, 4.0, 0.8, 0.16, 0.03)
     """Skalak K values [dyn/cm], written without the unit, at least two, each once: one run
-    each. Default 20,4,0.8,0.16 (K/G = 3333 down to 27; the seed's 500, K/G = 8.3e4, takes 5x
-    the steps of K = 20: dt ~ 1 / sqrt(K))."""
+    each. Default 20,4,0.8,0.16,0.03 (K/G = 3333 down to 5, where the perimeter strain passes
+    a few percent; the seed's 500, K/G = 8.3e4, takes 5x the steps of K = 20: dt ~ 1 /
+    sqrt(K))."""
     marker_spacings: Reals(gt=0, example="0.5,1") = (0.5, 1.0)
     """Marker spacings (units of h) compared at --spacing-modulus; the first is the one the K
     sweep uses. Default 0.5,1."""
