@@ -26,7 +26,7 @@ BAD_VALUES = {
     "with_force": "sometimes", "stiffness": "0", "offsets": "-1", "kernels": "gauss",
     "points": "3", "shear_rate": "0", "confinement": "1", "preset": "soft", "area_modulus": "0",
     "shear_modulus": "0", "bending_modulus": "-1", "delta": "gauss", "angle_deg": "91",
-    "quick": "maybe", "area_moduli": "0,1", "marker_spacings": "0", "spacing_modulus": "0",
+    "rows": "/dev/null/rows.jsonl", "quick": "maybe", "area_moduli": "0,1", "marker_spacings": "0", "spacing_modulus": "0",
     "stability_steps": "1", "measure_stability": "maybe", "bending_moduli": "0",
     "strain": "0",
 }
