@@ -38,10 +38,12 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import json
 import math
 import numbers
 import sys
 import time
+from pathlib import Path
 from typing import Annotated, Any, Callable, ClassVar, Mapping, Optional
 
 from pydantic import BeforeValidator, ConfigDict, ValidationError
@@ -247,7 +249,6 @@ def OutputPath():
             return None
         if not isinstance(v, str) or not v.strip():
             _fail("a file path")
-        from pathlib import Path
         p = Path(v.strip()).resolve()
         up = next(a for a in (p.parent, *p.parent.parents) if a.exists())
         if p.is_dir() or not up.is_dir():
@@ -269,14 +270,12 @@ class RunRows:
     its own order) share the work instead of repeating it."""
 
     def __init__(self, path: "str | None"):
-        from pathlib import Path
         self.path = Path(path) if path else None
         self._done: dict[str, dict] = {}
         self.reused = 0
         self._read()
 
     def _read(self) -> None:
-        import json
         if self.path is None or not self.path.exists():
             return
         for line in self.path.read_text().splitlines():
@@ -289,8 +288,6 @@ class RunRows:
 
     @staticmethod
     def _text(key) -> str:
-        import json
-
         from ibframe.cli import _plain
         return json.dumps(_plain(key), sort_keys=True)
 
@@ -306,8 +303,6 @@ class RunRows:
 
     def put(self, key, row: dict) -> dict:
         """Keep ``row`` (appended to the file at once, flushed); returns it."""
-        import json
-
         from ibframe.cli import _plain
         self._done[self._text(key)] = row
         if self.path is not None:

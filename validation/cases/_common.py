@@ -11,10 +11,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from ibframe.errors import IbframeWarning, SimulationError
 from ibframe.flow import analytic_ux
 from ibframe.scene import load_scene
 from ibframe.simulation import build
@@ -349,11 +351,6 @@ def trial_is_stable(raw: dict, label: "str | None" = None, area_change: float = 
     the end? Stable: no guard trips (any SimulationError of the trial means unstable: a blow-up
     is what a trial looks for, so it never ends the case) and the cell's area changes by less
     than ``area_change`` (relative). ``label``: the run's name in a progress bar."""
-    import warnings
-
-    from ibframe.errors import IbframeWarning, SimulationError
-
-    from ..base import run_sim
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)   # the limit is what is measured
         sim = build(load_scene(raw))
