@@ -116,6 +116,7 @@ ERRORS = [
     (["validate", "rbc-stiffness", "--marker-spacings", "0"], "--marker-spacings must be comma-separated numbers > 0"),
     (["validate", "rbc-stiffness", "--spacing-modulus", "0"], "--spacing-modulus must be a number > 0"),
     (["validate", "rbc-stiffness", "--points", "5"], "--points must be a whole number >= 10"),
+    (["validate", "rbc-stiffness", "--confinement", "1"], "--confinement must be a number >= 1.5 and <= 20"),
     (["validate", "rbc-stiffness", "--t-end", "0"], "--t-end must be > 0 s"),
     (["validate", "rbc-stiffness", "--shear-rate", "-1"], "--shear-rate must be a number > 0"),
     (["validate", "rbc-stiffness", "--stability-steps", "10"], "--stability-steps must be a whole number >= 100"),

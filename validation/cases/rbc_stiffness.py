@@ -50,6 +50,8 @@ class Options:
     points: Integer(ge=10, le=200) = 30
     """Lattice points along the cell's axis (h = 8 um / points). Default 30 (at 20 the cell
     tumbles where at 30 and 40 it tank-treads)."""
+    confinement: Real(ge=1.5, le=20) = 5.0
+    """Wall distance in cell diameters (rbc-shear's --confinement). Default 5."""
     t_end: rs._optional(rs.Time(gt=0)) = None
     """Simulated time of each run. Default 60 ms."""
     dt: rs._optional(rs.Time(gt=0)) = None
@@ -71,7 +73,8 @@ class Options:
 
 
 def _shear_options(o: Options, K: float, spacing: float) -> rs.Options:
-    return rs.Options(solver=o.solver, points=o.points, t_end=o.t_end or 0.06, confinement=5.0,
+    return rs.Options(solver=o.solver, points=o.points, t_end=o.t_end or 0.06,
+                      confinement=o.confinement,
                       shear_rate=o.shear_rate, area_modulus=K, marker_spacing=spacing,
                       dt=o.dt, threads=o.threads)
 
@@ -120,6 +123,7 @@ def run(o: Options) -> dict:
     for r in spacing_rows:
         r["relative_to_first"] = {k: _rel(r[k], base[k]) for k in COMPARED}
     return {"case": "rbc-stiffness", "solver": o.solver, "points": o.points,
+            "confinement": o.confinement, "t_end_s": o.t_end or 0.06,
             "shear_rate_1_s": o.shear_rate, "tolerance": TOLERANCE, "runs": rows,
             "softest_within_tolerance_dyn_cm": softest["K_dyn_cm"] if softest else None,
             "spacing_runs": spacing_rows, "spacing_modulus_dyn_cm": o.spacing_modulus,
@@ -173,7 +177,8 @@ def check(o: Options) -> None:
 
 
 def summary(r: dict) -> list[str]:
-    lines = [f"  {r['solver']}, {r['points']} points, {r['shear_rate_1_s']:g} 1/s:"]
+    lines = [f"  {r['solver']}, {r['points']} points, walls {r.get('confinement', 5.0):g} "
+             f"diameters apart, {r['shear_rate_1_s']:g} 1/s:"]
     for x in r["runs"]:
         rel = x["relative_to_stiffest"]
         st = x.get("stability")
