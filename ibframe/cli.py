@@ -14,7 +14,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from .errors import IbframeError
+from .errors import IbframeError, SceneError
 
 
 #: an output estimate above this many bytes is warned about before a run
@@ -360,6 +360,38 @@ def _cmd_plot(args) -> int:
     return cmd_plot(args)
 
 
+def _time_arg(flag: str, text: "str | None") -> "float | None":
+    from .units import parse_quantity
+    if text is None:
+        return None
+    try:
+        return parse_quantity(text, "time")
+    except (SceneError, ValueError) as exc:
+        raise IbframeError(f"{flag} {text!r}: must be a time with its unit, e.g. '2 min' or "
+                           f"'200 ms' ({exc})") from None
+
+
+def _cmd_ensemble(args) -> int:
+    from .ensemble import EnsembleInterrupted, run_ensemble, summary_lines
+    checkpoint_s = _time_arg("--checkpoint-every", args.checkpoint_every)
+    if checkpoint_s is not None and not checkpoint_s > 0:
+        raise IbframeError(f"--checkpoint-every {args.checkpoint_every!r}: must be > 0 s")
+    try:
+        result = run_ensemble(args.scene, args.runs, seed=args.seed, scheduler=args.scheduler,
+                              output=args.output, workers=args.workers,
+                              overrides=args.set or [], solver=args.solver,
+                              threads=args.threads, checkpoint_s=checkpoint_s,
+                              average_from=_time_arg("--average-from", args.average_from),
+                              progress=not args.no_progress)
+    except EnsembleInterrupted as exc:
+        print(f"ibframe: {exc}", file=sys.stderr)
+        return 130
+    for line in summary_lines(result):
+        print(line)
+    print(f"ibframe: wrote {result['output']}/ensemble.json")
+    return 1 if result["failed"] else 0
+
+
 def _first_line(obj) -> str:
     doc = (getattr(obj, "__doc__", None) or "").strip()
     return doc.splitlines()[0].rstrip(".") if doc else ""
@@ -433,6 +465,37 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("options", nargs=argparse.REMAINDER,
                    help="--json PATH, --png PATH and the case's options (--name value)")
     v.set_defaults(func=_cmd_validate)
+
+    e = sub.add_parser(
+        "ensemble", help="run N realisations of a scene on Dask and pool their platelets",
+        description="Run N realisations of a scene (run i with seed S + i, so other random "
+        "placements) as Dask tasks, each writing OUT/run_<i>/NAME.h5 with checkpoints; then "
+        "pool the finished runs' platelets into the folded lateral histogram and its near-wall "
+        "excess with bootstrap intervals, and each run's cell-free layer (OUT/ensemble.json, "
+        "ensemble.h5, ensemble.png). Rerun the same command to resume what is unfinished.")
+    e.add_argument("scene", help="scene TOML file (with a [packing] table)")
+    e.add_argument("--runs", type=int, required=True, metavar="N", help="realisations (>= 1)")
+    e.add_argument("--seed", type=int, metavar="S",
+                   help="seed of run 0 (run i: S + i; default: the scene's seed)")
+    e.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running Dask scheduler, e.g. tcp://host:8786 (default: a local "
+                   "cluster of one worker process per core)")
+    e.add_argument("--workers", type=int, metavar="W",
+                   help="worker processes of the local cluster (default: the cores / --threads)")
+    e.add_argument("--output", help="ensemble folder (default: results/NAME_ensemble)")
+    e.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a scene value for every run (repeatable)")
+    e.add_argument("--solver", help="override the scene's solver")
+    e.add_argument("--threads", type=_threads_arg, default=1, metavar="N",
+                   help="threads of each run (default 1: one run per core)")
+    e.add_argument("--checkpoint-every", default="2 min", metavar="TIME",
+                   help="wall time between each run's checkpoints (default '2 min'; a scene's "
+                   "checkpoint.wall_interval wins)")
+    e.add_argument("--average-from", metavar="TIME",
+                   help="start of the averaging window, simulated time, e.g. '200 ms' (default: "
+                   "half the duration)")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=_cmd_ensemble)
 
     pl = sub.add_parser("plot", help="draw a run: flow and cell outlines, optionally a GIF")
     from .plots import add_plot_arguments

@@ -934,3 +934,50 @@ def cmd_plot(args) -> int:
                       fmt=args.fmt, dpi=args.dpi, every=args.every):
         print(f"wrote {p}")
     return 0
+
+
+# --------------------------------------------------------------------------------------------
+# an ensemble's pooled platelet histogram (ibframe ensemble)
+
+def plot_ensemble(result: dict, path) -> Path:
+    """The pooled, folded platelet concentration of an ensemble (Crowl & Fogelson 2010, Fig. 9):
+    concentration over the centre's (1: the channel's central third) against the distance from
+    the nearer wall [µm], with its bootstrap band, the excess and its interval in the title;
+    beside it, each run's cell-free layer at each wall by both definitions [µm].
+    ``result``: :func:`ibframe.ensemble.aggregate`'s dict (with "excess")."""
+    plt = pyplot()
+    path = Path(path)
+    ex = result["excess"]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.0, 3.8), dpi=110,
+                                 gridspec_kw={"width_ratios": [2, 1]})
+    d = np.asarray(ex["bin_centres_m"]) * 1e6
+    c = np.asarray(ex["concentration"], dtype=float)
+    ci = np.asarray(ex["concentration_ci"], dtype=float)
+    ax.fill_between(d, ci[0], ci[1], color="C0", alpha=0.25, lw=0,
+                    label=f"{100 * ex['confidence']:.0f} % bootstrap band")
+    ax.plot(d, c, "o-", color="C0", ms=3, label=f"{ex['units']} platelets pooled")
+    ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+    ax.set_xlabel("distance from the nearer wall [µm]")
+    ax.set_ylabel("concentration / centre concentration")
+    lo, hi = ex["excess_ratio_ci"]
+    band = f" (CI {lo:.2g}-{hi:.2g})" if lo is not None else ""
+    ax.set_title(f"near-wall excess {ex['excess_ratio']:.3g}{band}, "
+                 f"t = {result['window_s'][0] * 1e3:.3g}-{result['window_s'][1] * 1e3:.3g} ms",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    for k, (key, label) in enumerate((("cfl_membrane_um", "membranes"),
+                                      ("cfl_centres_um", "centres"))):
+        vals = [v for m in result["members"] for v in m[key] if v is not None]
+        bx.plot(np.full(len(vals), k) + np.linspace(-0.15, 0.15, max(1, len(vals)))[:len(vals)],
+                vals, "o", color=f"C{k + 1}", ms=4)
+    bx.set_xticks([0, 1], ["membranes", "centres"])
+    bx.set_xlim(-0.6, 1.6)
+    bx.set_ylabel("cell-free layer [µm] (each run, each wall)")
+    fig.tight_layout()
+
+    def save(tmp):
+        fig.savefig(tmp, format="png")
+    try:
+        return _save_atomic(path, save)
+    finally:
+        plt.close(fig)

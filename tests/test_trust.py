@@ -564,15 +564,34 @@ def test_an_interrupted_stability_bisection_stops_and_writes_nothing(tmp_path):
     """Ctrl-C during `validate stiff-membrane` (whose trials take blow-ups as results) exits
     130 with the rerun line and no JSON, not a wrong limit with exit 0."""
     import signal
+    import threading
     p = subprocess.Popen([sys.executable, "-m", "ibframe.cli", "validate", "stiff-membrane",
-                          "--steps", "8000", "--no-progress", "--json", str(tmp_path / "s.json")],
+                          "--steps", "8000", "--json", str(tmp_path / "s.json")],
                          cwd=tmp_path,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          env={**os.environ, "PYTHONPATH": str(ROOT)})
-    time.sleep(5.0)
+    # wait for the progress bar (the trials have begun; a loaded machine may take many seconds
+    # to import), then interrupt
+    err_parts, started = [], threading.Event()
+
+    def read_err():
+        while True:
+            c = p.stderr.read(1)
+            if not c:
+                return
+            err_parts.append(c)
+            if "%" in c:
+                started.set()
+    reader = threading.Thread(target=read_err, daemon=True)
+    reader.start()
+    assert started.wait(120), "".join(err_parts)
+    time.sleep(1.0)
     assert p.poll() is None
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=120)
+    out = p.stdout.read()
+    p.wait(timeout=120)
+    reader.join(10)
+    err = "".join(err_parts)
     assert p.returncode == 130, (out, err)
     assert "rerun it with: ibframe validate stiff-membrane --steps 8000" in err
     assert not (tmp_path / "s.json").exists() and "limit" not in out

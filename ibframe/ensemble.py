@@ -1,0 +1,349 @@
+"""Ensembles: N realisations of one scene that differ only in their random placements, run on
+Dask (``dask.distributed``), each to its own HDF5 file, pooled into one platelet histogram.
+
+Crowl & Fogelson 2010 (section 4.2, Fig. 9) needed six runs per hematocrit (72 platelets) to see
+the platelets' near-wall excess at all: one run's dozen platelets give a histogram too noisy to
+read. ``ibframe ensemble SCENE --runs N`` makes that a command:
+
+* run i uses the scene with ``seed = S + i`` (S: ``--seed``, default the scene's own ``seed``),
+  so its generator packs other cells (``[packing]``); every run writes
+  ``OUT/run_<i>/<name>.h5`` and checkpoints beside it on a wall-clock schedule;
+* the runs are Dask tasks: a ``LocalCluster`` of one single-threaded worker process per core by
+  default, or the scheduler at ``--scheduler ADDRESS`` (then the workers must see ``OUT``, a
+  shared folder, and have ibframe installed): a study that outgrows one machine changes
+  nothing else;
+* one progress bar counts the steps of all runs (each run writes ``progress.json`` every
+  second); a run that fails is reported with its error and does not stop the others; a run
+  that ends writes ``member.json``;
+* rerunning the same command resumes: finished runs are read back (``member.json``), the others
+  continue from their newest checkpoint (a restart is bit for bit the uninterrupted run);
+* the aggregate (``OUT/ensemble.json``, ``OUT/ensemble.h5``, ``OUT/ensemble.png``) pools the
+  platelets of all finished runs over the averaging window (``--average-from``, default the
+  later half of the run) into the folded lateral concentration and its near-wall excess with
+  bootstrap intervals over platelets (:func:`ibframe.blood.near_wall_excess`), and gives each
+  run's cell-free layer (:func:`ibframe.blood.cell_free_layer`, both definitions) over the
+  same window.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import IbframeError, SceneError
+
+#: wall seconds between a run's checkpoints unless its scene sets checkpoint.wall_interval
+DEFAULT_CHECKPOINT_S = 120.0
+#: seconds the command waits for an existing scheduler to answer
+CONNECT_TIMEOUT_S = 10.0
+
+
+class EnsembleInterrupted(IbframeError):
+    """Ctrl-C during an ensemble: the runs keep their checkpoints; the same command resumes."""
+
+
+def member_overrides(overrides, seed: int, threads: int, checkpoint_s: "float | None") -> list:
+    """The ``--set`` strings of one run: the command's, then its seed, its threads and (when
+    given) its wall-clock checkpoint interval."""
+    out = list(overrides) + [f"seed={int(seed)}", f"machine.threads={int(threads)}"]
+    if checkpoint_s is not None:
+        out.append(f'checkpoint.wall_interval="{checkpoint_s!r} s"')
+    return out
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=float))
+    os.replace(tmp, path)
+
+
+def _newest_checkpoint(directory: Path, stem: str) -> "Path | None":
+    found = sorted(directory.glob(f"{stem}_step*.ckpt.h5"))
+    return found[-1] if found else None
+
+
+def read_member(directory) -> "dict | None":
+    """A finished run's ``member.json`` (None when the run has not finished)."""
+    p = Path(directory) / "member.json"
+    try:
+        return json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def run_member(scene_path: str, overrides: list, directory: str, index: int,
+               solver: "str | None" = None) -> dict:
+    """One realisation (a Dask task; also callable directly): build the scene with
+    ``overrides``, continue from the newest checkpoint in ``directory`` if there is one, run
+    to the scene's duration writing there, and return (and write as ``member.json``) {"index",
+    "seed", "h5", "t", "steps", "wall_seconds", "resumed_from"}. A finished run whose
+    member.json reaches the duration is returned without work."""
+    from .scene import load_scene
+    from .simulation import WallTimeInterval, build
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    scene = load_scene(scene_path, overrides=overrides, solver=solver)
+    done = read_member(d)
+    if done is not None and done.get("seed") == scene.seed and \
+            done["t"] >= scene.time.duration * (1 - 1e-9) and Path(done["h5"]).is_file():
+        return dict(done, read_back=True)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = build(scene)
+    stem = scene.output.name or scene.name
+    ckpt = _newest_checkpoint(d, stem)
+    n_total = sim.end_step()
+    progress = d / "progress.json"
+
+    def report(s):
+        _write_json(progress, {"step": int(s.solver.step_count), "of": n_total})
+
+    sim.add_callback(report, WallTimeInterval(1.0), "ensemble_progress")
+    res = sim.run(progress=False, directory=d, restart=ckpt)
+    report(sim)
+    out = {"index": int(index), "seed": int(scene.seed), "h5": str(res.h5_path),
+           "t": float(res.t), "steps": int(sim.solver.step_count),
+           "wall_seconds": float(res.wall_seconds_total),
+           "resumed_from": str(ckpt) if ckpt is not None else None}
+    _write_json(d / "member.json", out)
+    return out
+
+
+def _progress_of(directory: Path) -> int:
+    try:
+        return int(json.loads((directory / "progress.json").read_text())["step"])
+    except (OSError, ValueError, KeyError):
+        return 0
+
+
+def _client(scheduler: "str | None", workers: int):
+    """A dask.distributed Client: of the scheduler at ``scheduler``, or of a new LocalCluster
+    of ``workers`` single-threaded worker processes. Returns (client, cluster or None)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+    if scheduler:
+        try:
+            return Client(scheduler, timeout=CONNECT_TIMEOUT_S), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise IbframeError(f"--scheduler {scheduler!r}: no Dask scheduler answered within "
+                               f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: {exc}); give an "
+                               "address such as tcp://host:8786, or leave --scheduler out for a "
+                               "local cluster") from None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
+                 scheduler: "str | None" = None, output=None, workers: "int | None" = None,
+                 overrides=(), solver: "str | None" = None, threads: int = 1,
+                 checkpoint_s: "float | None" = DEFAULT_CHECKPOINT_S,
+                 average_from: "float | None" = None, progress: bool = True,
+                 log=print) -> dict:
+    """Run ``runs`` realisations of the scene on Dask and aggregate them (module docstring).
+
+    Returns the aggregate (also written to ``OUT/ensemble.json``) with "members" (finished
+    runs), "failed" ([{"index", "seed", "error"}]) and the pooled statistics
+    (:func:`aggregate`). Errors in the arguments or the scene are raised (IbframeError) before
+    any run starts."""
+    from .scene import load_scene
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise IbframeError(f"--runs {runs!r}: must be a whole number >= 1")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise IbframeError(f"--seed {seed!r}: must be a whole number >= 0")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise IbframeError(f"--workers {workers!r}: must be a whole number >= 1")
+    if checkpoint_s is not None and not (checkpoint_s > 0 and math.isfinite(checkpoint_s)):
+        raise IbframeError(f"--checkpoint-every {checkpoint_s!r}: must be > 0 s")
+    base = load_scene(scene_path, overrides=list(overrides), solver=solver)
+    pk = base.packing
+    if runs > 1 and (pk is None or (pk.hematocrit == 0 and pk.platelets == 0)):
+        raise SceneError(f"{scene_path}: the scene has no [packing] table, so its runs would "
+                         "not differ (an ensemble's runs differ in their random placements)")
+    if base.checkpoint.wall_interval is not None:
+        checkpoint_s = None                   # the scene's own schedule
+    if average_from is not None and not 0 <= average_from < base.time.duration:
+        raise IbframeError(f"--average-from {average_from!r} s: must be >= 0 and before the "
+                           f"end of the run ({base.time.duration:.6g} s)")
+    s0 = base.seed if seed is None else seed
+    out = Path(output if output is not None else Path("results") / f"{base.name}_ensemble")
+    out.mkdir(parents=True, exist_ok=True)
+    plan = []
+    for i in range(runs):
+        ov = member_overrides(overrides, s0 + i, threads, checkpoint_s)
+        load_scene(scene_path, overrides=ov, solver=solver)     # refuse a bad run before work
+        plan.append((i, s0 + i, ov, out / f"run_{i:03d}"))
+    from .scene import steps_of
+    n_each = steps_of(base)[0]
+    members, failed = {}, []
+    todo = []
+    for i, s, ov, d in plan:
+        m = read_member(d)
+        if m is not None and m.get("seed") == s and m["t"] >= base.time.duration * (1 - 1e-9) \
+                and Path(m["h5"]).is_file():
+            members[i] = dict(m, read_back=True)
+        else:
+            todo.append((i, s, ov, d))
+    if members:
+        log(f"ibframe: {len(members)} of {runs} runs already finished in {out} (read back)")
+    if todo:
+        n_workers = workers or max(1, _cores() // max(1, threads))
+        client, cluster = _client(scheduler, min(n_workers, len(todo)))
+        where = scheduler or f"a local cluster of {min(n_workers, len(todo))} worker processes"
+        log(f"ibframe: {len(todo)} runs of {base.name} on {where}, writing to {out}")
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n_each * runs, unit="step", desc=f"{base.name} x{runs}",
+                       dynamic_ncols=True, mininterval=0.5)
+        futures = {client.submit(run_member, str(scene_path), ov, str(d), i, solver,
+                                 key=f"{base.name}-run{i:03d}-seed{s}", pure=False): (i, s, d)
+                   for i, s, ov, d in todo}
+        try:
+            pending = dict(futures)
+            while pending:
+                time.sleep(0.5)
+                for f in [f for f in pending if f.done()]:
+                    i, s, d = pending.pop(f)
+                    try:
+                        members[i] = f.result()
+                        log(f"ibframe: run {i} (seed {s}) finished: t = {members[i]['t']:.6g} s "
+                            f"in {members[i]['wall_seconds']:.1f} s wall")
+                    except Exception as exc:        # the run's own error, reported, not fatal
+                        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                        failed.append({"index": i, "seed": s, "error":
+                                       f"{type(exc).__name__}: {msg}"})
+                        log(f"ibframe: run {i} (seed {s}) failed: {type(exc).__name__}: {msg}")
+                if bar is not None:
+                    now = sum(n_each if i in members else _progress_of(d)
+                              for i, s, ov, d in plan)
+                    bar.update(now - bar.n)
+        except KeyboardInterrupt:
+            raise EnsembleInterrupted(f"interrupted: {len(members)} of {runs} runs finished; the others "
+                               f"keep their checkpoints in {out}/run_*; rerun the same command to "
+                               "resume them") from None
+        finally:
+            if bar is not None:
+                bar.close()
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    result = aggregate([members[i] for i in sorted(members)], base, average_from)
+    result.update(scene=str(scene_path), runs=runs, first_seed=s0,
+                  failed=sorted(failed, key=lambda x: x["index"]),
+                  finished=len(members), output=str(out))
+    write_aggregate(result, out)
+    return result
+
+
+def _cores() -> int:
+    from .threads import cores
+    return cores()
+
+
+def aggregate(members: list, scene, average_from: "float | None" = None, bins: int = 25,
+              n_boot: int = 2000, seed: int = 0) -> dict:
+    """Pool finished runs (``members``: run_member's dicts) over the averaging window [t_from,
+    end] (t_from = ``average_from``, default half the scene's duration).
+
+    Returns {"members": [{..., "platelets", "cfl_membrane_um" [bottom, top], "cfl_centres_um"
+    [bottom, top], "excess_ratio"}], "window_s" [t_from, t_end], "platelets_pooled", "frames_used",
+    "excess" (near_wall_excess of all platelets pooled: each platelet of each run one unit), and
+    "cfl_membrane_um" / "cfl_centres_um" ({"mean", "sem"} over runs and both walls)} or, with
+    no finished run, the same keys empty."""
+    from .blood import blood_series, near_wall_excess
+    t_from = scene.time.duration / 2 if average_from is None else float(average_from)
+    units, rows, frames_used = [], [], 0
+    W = None
+    for m in members:
+        s = blood_series(m["h5"])
+        W = s["width_m"]
+        use = s["t"] >= t_from - 1e-12
+        frames_used += int(use.sum())
+        row = dict(m)
+        py = s["platelet_y"][use]
+        row["platelets"] = int(py.shape[1])
+        mine = [py[:, k] for k in range(py.shape[1]) if np.isfinite(py[:, k]).all() and len(py)]
+        units += mine
+        for d in ("membrane", "centres"):
+            row[f"cfl_{d}_um"] = [float(np.nanmean(s[f"cfl_{d}_{w}"][use]) * 1e6)
+                                  if use.any() else None for w in ("bottom", "top")]
+        row["excess_ratio"] = (near_wall_excess(mine, 0.0, W, bins, n_boot=200, seed=seed)
+                               ["excess_ratio"] if mine else None)
+        rows.append(row)
+    out = {"members": rows, "window_s": [t_from, scene.time.duration],
+           "platelets_pooled": len(units), "frames_used": frames_used, "excess": None}
+    if units:
+        ex = near_wall_excess(units, 0.0, W, bins, n_boot=n_boot, seed=seed)
+        out["excess"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                         for k, v in ex.items()}
+    for d in ("membrane", "centres"):
+        vals = [v for r in rows for v in r[f"cfl_{d}_um"] if v is not None and math.isfinite(v)]
+        out[f"cfl_{d}_um"] = ({"mean": float(np.mean(vals)),
+                               "sem": float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
+                               if len(vals) > 1 else None, "values": len(vals)}
+                              if vals else None)
+    return out
+
+
+def write_aggregate(result: dict, out: Path) -> dict:
+    """``ensemble.json`` (everything), ``ensemble.h5`` (the pooled histogram: /histogram
+    bin_centres_m, concentration, concentration_ci; attrs: excess_ratio, its interval, the peak
+    distance [m], platelets pooled, runs) and ``ensemble.png`` in ``out``. Returns the paths."""
+    import h5py
+    out = Path(out)
+    paths = {"json": out / "ensemble.json"}
+    _write_json(paths["json"], result)
+    ex = result.get("excess")
+    if ex is not None:
+        paths["h5"] = out / "ensemble.h5"
+        tmp = paths["h5"].with_name("ensemble.h5.tmp")
+        with h5py.File(tmp, "w") as f:
+            g = f.create_group("histogram")
+            g.create_dataset("bin_centres_m", data=np.asarray(ex["bin_centres_m"]))
+            g.create_dataset("concentration", data=np.asarray(ex["concentration"]))
+            g.create_dataset("concentration_ci", data=np.asarray(ex["concentration_ci"],
+                                                                 dtype=float))
+            for k in ("excess_ratio", "peak_distance_m", "units", "samples", "confidence"):
+                g.attrs[k] = ex[k]
+            g.attrs["excess_ratio_ci"] = np.asarray(ex["excess_ratio_ci"], dtype=float)
+            g.attrs["peak_distance_ci_m"] = np.asarray(ex["peak_distance_ci_m"], dtype=float)
+            f.attrs["runs_finished"] = result.get("finished", len(result["members"]))
+            f.attrs["window_s"] = np.asarray(result["window_s"])
+            f.attrs["summary"] = json.dumps(result, default=float)
+        os.replace(tmp, paths["h5"])
+        from .plots import plot_ensemble
+        paths["png"] = plot_ensemble(result, out / "ensemble.png")
+    return paths
+
+
+def summary_lines(result: dict) -> list:
+    """The aggregate in a few lines for the terminal."""
+    lines = [f"ibframe: {result['finished']} of {result['runs']} runs finished "
+             f"({len(result['failed'])} failed); window {result['window_s'][0] * 1e3:.4g}-"
+             f"{result['window_s'][1] * 1e3:.4g} ms, {result['platelets_pooled']} platelets "
+             "pooled"]
+    ex = result.get("excess")
+    if ex is not None:
+        lo, hi = ex["excess_ratio_ci"]
+        plo, phi = ex["peak_distance_ci_m"]
+        fmt = (lambda v: f"{v:.3g}" if v is not None else "-")
+        lines.append(f"ibframe: near-wall excess {ex['excess_ratio']:.3g} x the centre "
+                     f"(95 % CI {fmt(lo)}-{fmt(hi)}), peak {ex['peak_distance_m'] * 1e6:.3g} um "
+                     f"from the wall (CI {fmt(plo and plo * 1e6)}-{fmt(phi and phi * 1e6)} um)")
+    for d, by in (("membrane", "outermost membranes"), ("centres", "cell centres")):
+        c = result.get(f"cfl_{d}_um")
+        if c is not None:
+            sem = f" +- {c['sem']:.2g}" if c["sem"] is not None else ""
+            lines.append(f"ibframe: cell-free layer (by {by}): {c['mean']:.3g}{sem} um "
+                         f"(mean over {c['values']} run-walls)")
+    for f in result["failed"]:
+        lines.append(f"ibframe: run {f['index']} (seed {f['seed']}) failed: {f['error']}")
+    return lines

@@ -1,0 +1,156 @@
+"""Ensembles on Dask (ibframe.ensemble, ``ibframe ensemble``): runs that differ in their random
+placements, one HDF5 file each, the pooled platelet statistics against the same statistics
+computed from the files directly, a failed run that does not stop the others, a resumed run that
+equals the uninterrupted one bit for bit, and bad arguments refused before any work."""
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from ibframe.blood import blood_series, near_wall_excess
+from ibframe.errors import IbframeError, SceneError
+from ibframe import ensemble as en
+
+SCENE = """
+name = "tiny_blood"
+solver = "lbm"
+seed = 5
+
+[domain]
+length = "24 um"
+width = "20 um"
+h = "0.5 um"
+
+[fluid]
+viscosity = "1.2 cP"
+
+[flow]
+drive = "wall_shear_rate"
+wall_shear_rate = "500 1/s"
+
+[time]
+dt = "1e-7 s"
+duration = "4e-6 s"
+
+[packing]
+hematocrit = 0.1
+platelets = 3
+preset = "reduced"
+
+[output]
+interval = "1e-6 s"
+profile_plot = false
+"""
+
+
+@pytest.fixture
+def scene(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(SCENE)
+    return p
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """A Dask LocalCluster started here, passed by address (the --scheduler path)."""
+    import logging
+
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster:
+        yield cluster.scheduler_address
+
+
+def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, scheduler):
+    """Three runs (seeds 5, 6, 7) on an existing scheduler: three files whose first-frame
+    platelet positions differ; 9 platelets pooled; the pooled excess and its interval equal
+    near_wall_excess of the files' platelets over the later half (to round-off: same bootstrap
+    seed); a rerun reads every run back and gives the same aggregate."""
+    out = tmp_path / "ens"
+    r = en.run_ensemble(scene, 3, scheduler=scheduler, output=out, progress=False,
+                        log=lambda *a: None)
+    assert r["finished"] == 3 and not r["failed"]
+    assert [m["seed"] for m in r["members"]] == [5, 6, 7]
+    first = [blood_series(out / f"run_{i:03d}" / "tiny_blood.h5")["platelet_y"][0]
+             for i in range(3)]
+    assert not np.allclose(first[0], first[1]) and not np.allclose(first[1], first[2])
+    assert r["platelets_pooled"] == 9
+    units = []
+    for i in range(3):
+        s = blood_series(out / f"run_{i:03d}" / "tiny_blood.h5")
+        use = s["t"] >= 2e-6 - 1e-12
+        units += [s["platelet_y"][use, k] for k in range(3)]
+    ref = near_wall_excess(units, 0.0, 20e-6, 25, n_boot=2000, seed=0)
+    assert r["excess"]["excess_ratio"] == pytest.approx(ref["excess_ratio"], rel=1e-12)
+    assert r["excess"]["excess_ratio_ci"] == pytest.approx(ref["excess_ratio_ci"], rel=1e-12)
+    with h5py.File(out / "ensemble.h5") as f:
+        assert f["histogram"].attrs["units"] == 9
+        np.testing.assert_allclose(f["histogram/concentration"][...], ref["concentration"])
+    assert json.loads((out / "ensemble.json").read_text())["platelets_pooled"] == 9
+    assert (out / "ensemble.png").stat().st_size > 1000
+    again = en.run_ensemble(scene, 3, scheduler=scheduler, output=out, progress=False,
+                            log=lambda *a: None)
+    assert all(m.get("read_back") for m in again["members"])
+    assert again["excess"]["excess_ratio"] == r["excess"]["excess_ratio"]
+
+
+def test_a_failed_run_is_reported_and_the_others_are_kept(scene, tmp_path):
+    """Run 1's folder is taken by a file, so that run cannot write: it is reported with its
+    error, runs 0 and 2 finish (the default local cluster) and are pooled (6 platelets)."""
+    out = tmp_path / "ens"
+    out.mkdir()
+    (out / "run_001").write_text("in the way")
+    r = en.run_ensemble(scene, 3, output=out, progress=False, workers=2, log=lambda *a: None)
+    assert [f["index"] for f in r["failed"]] == [1]
+    assert "FileExistsError" in r["failed"][0]["error"] or "Error" in r["failed"][0]["error"]
+    assert [m["index"] for m in r["members"]] == [0, 2]
+    assert r["platelets_pooled"] == 6
+
+
+def test_an_unfinished_run_resumes_from_its_checkpoint_bit_for_bit(scene, tmp_path, scheduler):
+    """Run 0 stopped at half its duration (its end checkpoint there, as a killed run leaves
+    one); the ensemble continues it from that checkpoint and its file equals the file of an
+    ensemble that ran it in one go, frame for frame, bit for bit."""
+    whole = tmp_path / "whole"
+    en.run_ensemble(scene, 1, scheduler=scheduler, output=whole, progress=False,
+                    log=lambda *a: None)
+    part = tmp_path / "part"
+    ov = en.member_overrides(['time.duration="2e-6 s"'], 5, 1, en.DEFAULT_CHECKPOINT_S)
+    half = en.run_member(str(scene), ov, str(part / "run_000"), 0)
+    assert half["t"] == pytest.approx(2e-6)
+    r = en.run_ensemble(scene, 1, scheduler=scheduler, output=part, progress=False,
+                        log=lambda *a: None)
+    assert r["members"][0]["resumed_from"].endswith("tiny_blood_step0000000020.ckpt.h5")
+    with h5py.File(whole / "run_000/tiny_blood.h5") as a, \
+            h5py.File(part / "run_000/tiny_blood.h5") as b:
+        assert a["markers/X"].shape == b["markers/X"].shape == (5,) + a["markers/X"].shape[1:]
+        assert np.array_equal(a["markers/X"][...], b["markers/X"][...])
+
+
+def test_bad_arguments_are_refused_before_any_work(scene, tmp_path, monkeypatch):
+    nopack = tmp_path / "nopack.toml"
+    nopack.write_text(SCENE.split("[packing]")[0] + SCENE.split('preset = "reduced"')[1])
+    for kwargs, match in (({"runs": 0}, "--runs 0: must be a whole number >= 1"),
+                          ({"runs": 2, "seed": -1}, "--seed -1"),
+                          ({"runs": 2, "workers": 0}, "--workers 0"),
+                          ({"runs": 2, "average_from": 1.0}, "--average-from 1.0 s: must be")):
+        with pytest.raises(IbframeError, match=match):
+            en.run_ensemble(scene, output=tmp_path / "x", progress=False, **kwargs)
+    with pytest.raises(SceneError, match=r"no \[packing\] table"):
+        en.run_ensemble(nopack, 2, output=tmp_path / "y", progress=False)
+    monkeypatch.setattr(en, "CONNECT_TIMEOUT_S", 1.0)
+    with pytest.raises(IbframeError, match=r"--scheduler 'tcp://127.0.0.1:9': no Dask "
+                                           r"scheduler answered within 1 s"):
+        en.run_ensemble(scene, 2, scheduler="tcp://127.0.0.1:9", output=tmp_path / "z",
+                        progress=False, log=lambda *a: None)
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_command_refuses_a_time_without_its_unit(scene, capsys):
+    from ibframe.cli import main
+    assert main(["ensemble", str(scene), "--runs", "2", "--checkpoint-every", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --checkpoint-every '5': must be a time with its unit")
+    assert main(["ensemble", str(scene), "--runs", "2", "--average-from", "1 m"]) == 2
+    assert "--average-from '1 m': must be a time" in capsys.readouterr().err
