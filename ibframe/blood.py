@@ -180,6 +180,31 @@ def near_wall_excess(units: list, y_bottom: float, y_top: float, bins: int = 25,
             "confidence": confidence}
 
 
+def wall_shear_rates(ux: np.ndarray, h: float, u_bottom: float = 0.0, u_top: float = 0.0,
+                     skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Shear rates [1/s] at the bottom and top walls of x-averaged profiles ``ux`` (..., ny)
+    [m/s] on nodes y = (j + 1/2) h (walls at y = 0 and ny h, moving at u_bottom, u_top [m/s]).
+
+    ``skip = 0`` (sharp walls: the LBM's halfway bounce-back): the slope at the wall of the
+    parabola through the wall velocity and the two nearest nodes, du/dy = (9 (u_1 - u_w) -
+    (u_2 - u_w)) / (3 h). ``skip = k > 0`` (walls smeared by the delta kernel: the FFT solver's
+    tethered points, whose spread force reaches k = support / 2 nodes into the channel): the
+    slope at the wall of the parabola through nodes k, k + 1, k + 2, which does not use the
+    wall velocity. Both are exact for plane Poiseuille plus Couette flow. The sign is that of
+    the flow's shear (positive at both walls for flow in +x). Crowl & Fogelson 2010 measure the
+    wall shear rate as the time average of this gradient (section 4.2)."""
+    ux = np.asarray(ux, dtype=float)
+    if skip <= 0:
+        d1, d2 = ux[..., 0] - u_bottom, ux[..., 1] - u_bottom
+        e1, e2 = ux[..., -1] - u_top, ux[..., -2] - u_top
+        return (9 * d1 - d2) / (3 * h), (9 * e1 - e2) / (3 * h)
+    y = (skip + np.arange(3) + 0.5) * h
+    slope = np.linalg.inv(np.vander(y, 3, increasing=True))[1]   # d/dy at y = 0 of the fit
+    bottom = ux[..., skip:skip + 3] @ slope
+    top = ux[..., ::-1][..., skip:skip + 3] @ slope
+    return bottom, top
+
+
 def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) -> dict:
     """The cell-free layer and the platelets' lateral positions in every saved frame of a run's
     HDF5 output (``/markers/X``, ``/cells/kind``, ``/cells/offsets``; walls at y = 0 and
@@ -187,7 +212,9 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
 
     Returns {"t" (frames,) [s], "cfl_membrane_bottom", "cfl_membrane_top", "cfl_centres_bottom",
     "cfl_centres_top" (frames,) [m], "platelet_y" (frames, n_platelets) [m] (polygon
-    centroids), "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
+    centroids), "wall_shear_rate_bottom", "wall_shear_rate_top" (frames,) [1/s]
+    (:func:`wall_shear_rates` of the x-averaged velocity; NaN without velocity frames),
+    "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
     import json
 
     import h5py
@@ -199,6 +226,12 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
         kinds = [k.decode() for k in f["cells/kind"][...]]
         offsets = f["cells/offsets"][...]
         t = f["frames/time"][:len(X)]
+        scene_json = f.attrs["scene"]
+        ux_mean = None
+        if "frames/velocity" in f and "grid/y" in f:
+            vel = f["frames/velocity"]
+            ux_mean = np.array([vel[n, 0].mean(axis=-1) for n in range(min(len(X), len(vel)))])
+            y_nodes = f["grid/y"][...]
     from .units import parse_quantity
     if dom.get("y_boundary", "walls") != "walls":
         raise ValueError(f"{str(path)!r}: a periodic box has no walls, so no cell-free layer")
@@ -218,5 +251,18 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
                 out[f"cfl_{d}_{w}"][n] = c[d][w]
         if plt_.any():
             out["platelet_y"][n] = cell_centroids(Xn, offsets, L)[plt_, 1]
+    out["wall_shear_rate_bottom"] = out["wall_shear_rate_top"] = np.full(len(X), np.nan)
+    if ux_mean is not None and len(y_nodes) > 2:
+        from .flow import drive_of
+        from .scene import load_scene
+        from .delta import DELTA_KERNELS
+        walls = drive_of(load_scene(json.loads(scene_json))).walls
+        sc = load_scene(json.loads(scene_json))
+        # the FFT solver's walls are tethered IB points: skip the nodes their force reaches
+        skip = 0 if sc.solver == "lbm" else DELTA_KERNELS[sc.ib.delta].support // 2
+        b, tp = wall_shear_rates(ux_mean, float(y_nodes[1] - y_nodes[0]),
+                                 walls.bottom_velocity[0], walls.top_velocity[0], skip)
+        out["wall_shear_rate_bottom"] = np.concatenate([b, np.full(len(X) - len(b), np.nan)])
+        out["wall_shear_rate_top"] = np.concatenate([tp, np.full(len(X) - len(tp), np.nan)])
     out.update(t=t, width_m=W, length_m=L)
     return out

@@ -256,8 +256,10 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     Returns {"members": [{..., "platelets", "cfl_membrane_um" [bottom, top], "cfl_centres_um"
     [bottom, top], "excess_ratio"}], "window_s" [t_from, t_end], "platelets_pooled", "frames_used",
     "excess" (near_wall_excess of all platelets pooled: each platelet of each run one unit), and
-    "cfl_membrane_um" / "cfl_centres_um" ({"mean", "sem"} over runs and both walls)} or, with
-    no finished run, the same keys empty."""
+    "cfl_membrane_um" / "cfl_centres_um" / "wall_shear_rate_1_s" ({"mean", "sem", "values"}
+    over runs and both walls; the wall shear rate as the seed measures it, the time average of
+    the velocity gradient at the wall, :func:`ibframe.blood.wall_shear_rates`)} or, with no
+    finished run, the same keys empty."""
     from .blood import blood_series, near_wall_excess
     t_from = scene.time.duration / 2 if average_from is None else float(average_from)
     units, rows, frames_used = [], [], 0
@@ -275,6 +277,10 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         for d in ("membrane", "centres"):
             row[f"cfl_{d}_um"] = [float(np.nanmean(s[f"cfl_{d}_{w}"][use]) * 1e6)
                                   if use.any() else None for w in ("bottom", "top")]
+        row["wall_shear_rate_1_s"] = [float(np.nanmean(s[f"wall_shear_rate_{w}"][use]))
+                                      if use.any() and np.isfinite(
+                                          s[f"wall_shear_rate_{w}"][use]).any() else None
+                                      for w in ("bottom", "top")]
         row["excess_ratio"] = (near_wall_excess(mine, 0.0, W, bins, n_boot=200, seed=seed)
                                ["excess_ratio"] if mine else None)
         rows.append(row)
@@ -284,9 +290,9 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         ex = near_wall_excess(units, 0.0, W, bins, n_boot=n_boot, seed=seed)
         out["excess"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                          for k, v in ex.items()}
-    for d in ("membrane", "centres"):
-        vals = [v for r in rows for v in r[f"cfl_{d}_um"] if v is not None and math.isfinite(v)]
-        out[f"cfl_{d}_um"] = ({"mean": float(np.mean(vals)),
+    for key in ("cfl_membrane_um", "cfl_centres_um", "wall_shear_rate_1_s"):
+        vals = [v for r in rows for v in r[key] if v is not None and math.isfinite(v)]
+        out[key] = ({"mean": float(np.mean(vals)),
                                "sem": float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
                                if len(vals) > 1 else None, "values": len(vals)}
                               if vals else None)
@@ -344,6 +350,11 @@ def summary_lines(result: dict) -> list:
             sem = f" +- {c['sem']:.2g}" if c["sem"] is not None else ""
             lines.append(f"ibframe: cell-free layer (by {by}): {c['mean']:.3g}{sem} um "
                          f"(mean over {c['values']} run-walls)")
+    c = result.get("wall_shear_rate_1_s")
+    if c is not None:
+        sem = f" +- {c['sem']:.2g}" if c["sem"] is not None else ""
+        lines.append(f"ibframe: wall shear rate reached: {c['mean']:.4g}{sem} 1/s (time average "
+                     "of the velocity gradient at the walls)")
     for f in result["failed"]:
         lines.append(f"ibframe: run {f['index']} (seed {f['seed']}) failed: {f['error']}")
     return lines

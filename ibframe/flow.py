@@ -90,6 +90,8 @@ def analytic_ux(scene, y, t):
     if scene.domain.y_boundary != "walls" or scene.flow.drive == "body_force":
         return None
     d = drive_of(scene)
+    if scene.flow.initial == "developed":
+        t = np.inf                       # started from the steady profile: it stays
     return channel_profile(y, t, scene.domain.width, scene.fluid.viscosity, scene.fluid.density,
                            G=d.body_force[0], u_bottom=d.walls.bottom_velocity[0],
                            u_top=d.walls.top_velocity[0])

@@ -99,7 +99,19 @@ class Model:
             X = self.structures.X
             st = self.coupling.stencil(X)      # checked: names a marker outside the channel
             f0 = self.coupling.spread(X, self.structures.forces(X, 0.0), stencil=st).copy()
-        self.solver.initialize(force=f0)
+        self.solver.initialize(velocity=self._initial_velocity(nx_, ny_), force=f0)
+
+    def _initial_velocity(self, nx: int, ny: int) -> "np.ndarray | None":
+        """(2, ny, nx) [m/s] on the channel's nodes (y = (j + 1/2) h) for flow.initial =
+        'developed': the drive's steady profile (:func:`ibframe.flow.analytic_ux` at t = inf);
+        None for 'rest'."""
+        sc = self.scene
+        if sc.flow.initial != "developed":
+            return None
+        y = (np.arange(ny) + 0.5) * sc.domain.h
+        u = np.zeros((2, ny, nx))
+        u[0] = analytic_ux(sc, y, np.inf)[:, None]
+        return u
 
     # -- time ------------------------------------------------------------------------------
     @property

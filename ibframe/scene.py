@@ -182,6 +182,10 @@ class Flow:
     """x-velocity of the wall at y = width (Couette), e.g. '5 mm/s'."""
     body_force: Optional[tuple[Quantity("force_density"), Quantity("force_density")]] = None
     """Uniform force density (fx, fy), e.g. ['1e3 N/m^3', '0 N/m^3']."""
+    initial: Literal["rest", "developed"] = "rest"
+    """The flow at t = 0: 'rest' (the default) or 'developed', the drive's steady channel
+    profile (plane Poiseuille and/or Couette; walled channels only), as Crowl & Fogelson 2010
+    start their whole-blood runs (section 4.2), so no simulated time goes to the spin-up."""
 
 
 @scene_dataclass
@@ -432,6 +436,12 @@ def _check_flow(scene: "Scene") -> None:
                          "top_wall_velocity and/or bottom_wall_velocity (e.g. '5 mm/s')")
     if flow.drive == "body_force" and "body_force" not in given:
         raise SceneError("flow.body_force: required with flow.drive = 'body_force'")
+    if flow.initial == "developed" and (scene.domain.y_boundary != "walls"
+                                        or flow.drive in ("none", "body_force")):
+        raise SceneError(f"flow.initial = 'developed': needs a walled channel driven by "
+                         f"'pressure', 'wall_shear_rate' or 'couette' (here: drive = "
+                         f"'{flow.drive}', y_boundary = '{scene.domain.y_boundary}'); use "
+                         "'rest'")
     if scene.domain.y_boundary == "periodic" and flow.drive in ("wall_shear_rate", "couette"):
         raise SceneError(f"flow.drive = '{flow.drive}': needs walls, but domain.y_boundary = "
                          "'periodic' (use 'pressure', 'body_force' or 'none')")

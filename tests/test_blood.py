@@ -173,3 +173,59 @@ def test_blood_series_reads_a_run_output(tmp_path):
                                                    rel=1e-12)
     # slabs that hold the cell's lowest arc: the mean is at or above the lowest point
     assert low0 <= s["cfl_membrane_bottom"][0] < low0 + 1e-6
+
+
+def test_wall_shear_rates_are_exact_for_poiseuille_plus_couette():
+    """u = G y (W - y) / (2 mu) + u_b + (u_t - u_b) y / W on nodes (j + 1/2) h: the three-point
+    wall slope (from the wall and its two nodes, or from nodes 2-4) equals the analytic G W / (2 mu) + (u_t - u_b) / W at the bottom and
+    G W / (2 mu) - (u_t - u_b) / W at the top (to round-off), on every frame of a stack."""
+    from ibframe.blood import wall_shear_rates
+    h, ny, mu = 0.25e-6, 80, 1.2e-3
+    W = ny * h
+    y = (np.arange(ny) + 0.5) * h
+    rows = []
+    for G, ub, ut in ((5.28e4, 0.0, 0.0), (1e4, -1e-3, 2e-3)):
+        rows.append(G * y * (W - y) / (2 * mu) + ub + (ut - ub) * y / W)
+        for skip in (0, 2):
+            b, t = wall_shear_rates(rows[-1], h, ub, ut, skip)
+            assert b == pytest.approx(G * W / (2 * mu) + (ut - ub) / W, rel=1e-9)
+            assert t == pytest.approx(G * W / (2 * mu) - (ut - ub) / W, rel=1e-9)
+    b, t = wall_shear_rates(np.array(rows[:1] * 3), h)
+    assert b.shape == (3,) and np.allclose(b, 5.28e4 * W / (2 * mu), rtol=1e-10)
+
+
+@pytest.mark.parametrize("solver,bound", [("lbm", 2e-3), ("fftns", 0.05)])
+def test_a_developed_start_is_the_steady_profile_and_its_wall_shear_rate_is_read_back(
+        solver, bound, tmp_path):
+    """flow.initial = 'developed' at 1100 1/s in the seed's 50 um channel, h = 1 um, 1 ms: the
+    profile at t = 0 is the steady Poiseuille one (to round-off), and at the end within
+    ``bound`` of it (relative L2; the FFT solver's tethered walls: measured 2026-12-18, 0.041
+    at 3 ms from a developed start and from rest alike); the wall shear rate blood_series
+    reads from the file is 1100 1/s at t = 0 (to round-off) and within 1 % at the end at both
+    walls (measured: 1100 on both solvers; the FFT's rises to 1113 at 0.2 ms while its walls
+    build their force)."""
+    import warnings
+
+    from ibframe.blood import blood_series
+    from ibframe.scene import load_scene
+    from ibframe.simulation import build
+    raw = {"name": "dev", "solver": solver,
+           "domain": {"length": "10 um", "width": "50 um", "h": "1 um"},
+           "fluid": {"viscosity": "1.2 cP"},
+           "flow": {"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s",
+                    "initial": "developed"},
+           "time": {"dt": "1e-7 s", "duration": "1e-3 s"},
+           "output": {"directory": str(tmp_path), "interval": "5e-4 s", "profile_plot": False},
+           "cells": [{"kind": "platelet", "center": ["5 um", "25 um"]}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = build(load_scene(raw))
+        y, ux, ex = sim.model.profile()
+        assert np.linalg.norm(ux - ex) / np.linalg.norm(ex) < 1e-12
+        sim.run(progress=False)
+    y, ux, ex = sim.model.profile()
+    assert np.linalg.norm(ux - ex) / np.linalg.norm(ex) < bound
+    s = blood_series(tmp_path / "dev.h5")
+    assert s["wall_shear_rate_bottom"][0] == pytest.approx(1100, rel=1e-9)
+    assert s["wall_shear_rate_bottom"][-1] == pytest.approx(1100, rel=0.01)
+    assert s["wall_shear_rate_top"][-1] == pytest.approx(1100, rel=0.01)
