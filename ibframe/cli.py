@@ -117,7 +117,7 @@ def _cmd_run(args) -> int:
     for what, value in sim.solver.diagnostics().items():
         print(f"ibframe: {what} = {value:.3g}")
     if res.profile_error is not None:
-        if scene.cells:   # cells change the flow: the analytic profile is only a reference
+        if sim.scene.cells:   # cells (packed too) change the flow: the profile is a reference
             print("ibframe: relative L2 difference of the velocity profile from the cell-free "
                   f"analytic one (not an error: the cells change the flow): "
                   f"{res.profile_error:.3g}")
