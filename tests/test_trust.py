@@ -194,9 +194,9 @@ def test_restart_with_a_longer_duration_extends_the_run_bit_for_bit(solver, tmp_
     assert len(fa["time"]) == 7
     # leg 1 up to its end checkpoint, then leg 2
     assert wall == pytest.approx(r2.wall_seconds_total, rel=1e-9)
-    assert r2.wall_seconds_total > r2.wall_seconds >= 0
-    assert r2.wall_seconds_total == pytest.approx(r2.wall_seconds + r1.wall_seconds, rel=0.2,
-                                                  abs=0.05)
+    # leg 1 counts up to its end checkpoint, a part of its whole wall time (how large a part
+    # depends on the machine's load, so only the order is asserted)
+    assert r2.wall_seconds < r2.wall_seconds_total <= r2.wall_seconds + r1.wall_seconds + 1e-9
     with h5py.File(tmp_path / "b" / "c.h5") as f:
         assert json.loads(f.attrs["scene"])["time"]["duration"].startswith("3e-05")
 

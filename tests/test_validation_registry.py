@@ -13,7 +13,7 @@ from validation.base import Case, Integer, options
 
 SEVEN_CASES = {"poiseuille", "couette", "taylor-green", "tether-stability", "stiff-membrane",
                "ellipse-relaxation", "platelet-shear", "rbc-shear", "rbc-stiffness",
-               "rbc-regimes", "kernel-mobility"}
+               "rbc-regimes", "kernel-mobility", "cell-free-layer"}
 THREE_BENCHMARKS = {"lbm", "fftns", "coupled"}
 
 #: a refused value for each option name the cases and benchmarks use (each must be refused)
@@ -28,7 +28,8 @@ BAD_VALUES = {
     "shear_modulus": "0", "bending_modulus": "-1", "delta": "gauss", "angle_deg": "91",
     "rows": "/dev/null/rows.jsonl", "quick": "maybe", "area_moduli": "0,1", "marker_spacings": "0", "spacing_modulus": "0",
     "stability_steps": "1", "measure_stability": "maybe", "bending_moduli": "0",
-    "strain": "0",
+    "strain": "0", "hematocrit": "0.7", "platelets": "-1", "width": "0", "length": "0",
+    "sample": "0", "seed": "-1",
 }
 
 
@@ -63,7 +64,7 @@ def test_the_errors_of_the_issue_are_one_line(capsys):
     err = _one_line_error(capsys, ["validate", "stiff-membrane", "--tau", "4"])
     assert err.startswith("error: validate stiff-membrane: --tau is not an option of this case")
     err = _one_line_error(capsys, ["validate", "nope"])
-    assert err.startswith("error: validate: unknown case 'nope' (available: couette,")
+    assert err.startswith("error: validate: unknown case 'nope' (available: cell-free-layer, couette,")
 
 
 @pytest.mark.parametrize("group,command", [(CASES, "validate"), (BENCHMARKS, "bench")])

@@ -289,3 +289,41 @@ def plot_rbc_regimes(results: list, path) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_cell_free_layer(result: dict, path) -> Path:
+    """The whole-blood cell-free layer against the grid (the case cell-free-layer): left, each
+    run's layer (mean of both walls, both definitions) against h with the finest run's
+    membrane value +-0.5 um shaded; right, the membrane layer against time per grid."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    runs = sorted(result["runs"], key=lambda r: r["h_m"])
+    h = np.array([r["h_m"] * 1e6 for r in runs])
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10.0, 3.6), dpi=110)
+    ax.plot(h, [r["cfl_membrane_mean_um"] for r in runs], "o-", label="by membranes")
+    ax.plot(h, [r["cfl_centres_mean_um"] for r in runs], "s--", label="by centres")
+    v = runs[0]["cfl_membrane_mean_um"]
+    tol = result.get("tolerance_um", 0.5)
+    ax.axhspan(v - tol, v + tol, color="tab:green", alpha=0.15, lw=0,
+               label=f"finest ±{tol:g} µm")
+    ax.set_xlabel("h [µm]")
+    ax.set_ylabel("cell-free layer [µm]")
+    ax.legend(frameon=False, fontsize=8)
+    ax.grid(alpha=0.3)
+    for r in runs:
+        t = np.asarray(r["series"]["t_s"]) * 1e3
+        c = np.asarray(r["series"]["cfl_um"], dtype=float)
+        bx.plot(t, np.nanmean(c[:, :2], axis=1), label=f"{r['n_across']} across")
+    bx.axvline(result["window_s"][0] * 1e3, color="0.5", lw=0.8, ls=":")
+    bx.set_xlabel("t [ms]")
+    bx.set_ylabel("layer by membranes, both walls [µm]")
+    bx.legend(frameon=False, fontsize=8)
+    bx.grid(alpha=0.3)
+    fig.suptitle(f"cell-free-layer ({result['solver']}, {100 * result['hematocrit']:g} % "
+                 f"hematocrit, {result['red_cells']} red cells, preset {result['preset']})",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,53 @@
+"""The cell-free-layer case (validation/cases/cell_free_layer.py) on a small channel: the same
+packed cells on every grid, the layer at t = 0 the same on both grids to within the marker
+discretisation, the selection of the coarsest grid, and bad options refused."""
+import warnings
+
+import numpy as np
+import pytest
+
+from ibframe.scene import load_scene
+from ibframe.simulation import build
+from validation.cases import cell_free_layer as cf
+
+SMALL = dict(resolutions=(32, 40), width=16.0, length=16.0, hematocrit=0.2, t_end=5e-5,
+             sample=1e-5, threads=1)
+
+
+def test_every_grid_runs_the_same_cells_and_starts_with_the_same_layer():
+    """Packed once on the coarsest grid: both grids' scenes hold the same cells at the same
+    centres and angles; at t = 0 both runs' layers (by membranes and by centres, both walls)
+    agree within 0.05 um (the outlines differ only in their markers, h/2 apart); the dt of
+    each grid is at most the LBM's at the seed's tau; the run's layer is the mean over the
+    later half of its samples."""
+    o = cf.Options(**SMALL)
+    cells = cf.packed_cells(o)
+    assert len(cells) >= 3
+    built = []
+    for n in o.resolutions:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            built.append(build(load_scene(cf.channel_scene(o, n, 1e-8, cells))))
+    a, b = ([(c.kind, c.center, c.angle_deg) for c in s.scene.cells] for s in built)
+    assert a == b
+    r = cf.run(o)
+    first = [np.asarray(x["series"]["cfl_um"][0]) for x in r["runs"]]
+    assert np.allclose(first[0], first[1], atol=0.05)
+    for x in r["runs"]:
+        h = x["h_m"]
+        assert x["dt_s"] <= (cf.cm.SEED_TAU - 0.5) * h * h / (3 * 1.2e-6) * (1 + 1e-12)
+        v = np.asarray(x["series"]["cfl_um"], dtype=float)
+        t = np.asarray(x["series"]["t_s"])
+        use = t >= o.t_end / 2 - 1e-12
+        assert x["cfl_membrane_mean_um"] == pytest.approx(np.nanmean(v[use][:, :2]), rel=1e-12)
+    assert r["red_cells"] == len(cells)
+
+
+def test_the_coarsest_grid_within_half_a_micron_of_the_finest():
+    rows = [{"n_across": 100, "cfl_membrane_mean_um": 3.0},
+            {"n_across": 150, "cfl_membrane_mean_um": 2.4},
+            {"n_across": 200, "cfl_membrane_mean_um": 2.7}]
+    assert cf.coarsest_within(rows) == 100
+    rows[0]["cfl_membrane_mean_um"] = 3.3
+    assert cf.coarsest_within(rows) == 150
+    assert cf.coarsest_within(rows, tolerance=0.01) == 200
