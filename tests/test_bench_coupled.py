@@ -1,6 +1,8 @@
 """``ibframe bench coupled``: the report's invariants (not its speed: that is the benchmark's)."""
 import math
 
+import pytest
+
 from validation.bench.coupled import IB_PHASES, PHASES, Options, run
 
 
@@ -23,3 +25,26 @@ def test_bench_coupled_report_is_consistent():
     assert set(IB_PHASES) <= set(iso)
     assert math.isclose(r["isolated_ib_over_fluid_step"],
                         sum(iso[p] for p in IB_PHASES) / iso["fluid"], rel_tol=1e-12)
+
+
+def test_whole_blood_bench_gives_each_combination_its_dt_and_rate():
+    """bench whole-blood on a coarse grid (40 across, 10 % hematocrit), LBM, both presets: one
+    row each; the seed's red cell (K = 5e2 dyn/cm) gets dt / sqrt(500 / 4) of the reduced
+    preset's (the explicit-IB estimate c sqrt(rho h^3 / E) with E the area modulus; 1 %), unless
+    the LBM's tau cap sets the reduced one; the simulated ms per wall hour is dt / seconds per
+    step; guard and frame costs are positive fractions."""
+    import math
+
+    from validation.bench import whole_blood as wb
+    r = wb.run(wb.Options(solvers=("lbm",), resolutions=(40,), presets=("seed", "reduced"),
+                          hematocrit=0.1, steps=2, blocks=1, threads=1))
+    seed, red = r["rows"]
+    assert (seed["preset"], red["preset"]) == ("seed", "reduced")
+    assert seed["red_cells"] == red["red_cells"] > 0 and seed["platelets"] == 12
+    if "explicit-IB" in red["dt_rule"]:
+        assert red["dt_s"] / seed["dt_s"] == pytest.approx(math.sqrt(500 / 4), rel=0.01)
+    for x in r["rows"]:
+        assert x["simulated_ms_per_wall_hour"] == pytest.approx(
+            x["dt_s"] * 1e3 * 3600 / x["seconds_per_step"], rel=1e-12)
+        assert x["guard_fraction"] > 0 and x["frame_fraction"] > 0
+        assert x["checkpoint_seconds"] > 0

@@ -168,6 +168,13 @@ ERRORS = [
     (["bench", "coupled", "--threads", "99"], "--threads must be a whole number from 0"),
     (["bench", "coupled", "--steps", "0"], "--steps must be a whole number >= 1"),
     (["bench", "coupled", "--blocks", "0"], "--blocks must be a whole number >= 1"),
+    (["bench", "whole-blood", "--solvers", "nope"], "--solvers must be comma-separated solvers from: fftns, lbm"),
+    (["bench", "whole-blood", "--resolutions", "10"], "--resolutions must be comma-separated whole numbers >= 20"),
+    (["bench", "whole-blood", "--presets", "soft"], "--presets must be comma-separated names from: seed, reduced"),
+    (["bench", "whole-blood", "--hematocrit", "0.7"], "--hematocrit must be a number >= 0 and < 0.6"),
+    (["bench", "whole-blood", "--steps", "0"], "--steps must be a whole number >= 1"),
+    (["bench", "whole-blood", "--blocks", "0"], "--blocks must be a whole number >= 1"),
+    (["bench", "whole-blood", "--threads", "-1"], "--threads must be a whole number from 0"),
 ]
 
 

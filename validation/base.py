@@ -366,6 +366,28 @@ def SolverName():
     return Annotated[str, BeforeValidator(_v)]
 
 
+def _word_list(v, names, what: str) -> tuple:
+    items = _items(v)
+    if not items or not all(isinstance(s, str) and s.strip() in names for s in items):
+        _fail(f"comma-separated {what} from: " + ", ".join(names))
+    return tuple(dict.fromkeys(s.strip() for s in items))
+
+
+def SolverNames():
+    """Names of registered fluid solvers, written ``a,b``; one named twice is run once."""
+
+    def _v(v):
+        from ibframe.registry import available_solvers
+        return _word_list(v, available_solvers(), "solvers")
+
+    return Annotated[tuple[str, ...], BeforeValidator(_v)]
+
+
+def Choices(*values: str):
+    """Some of ``values``, written ``a,b``; one named twice is taken once."""
+    return Annotated[tuple[str, ...], BeforeValidator(lambda v: _word_list(v, values, "names"))]
+
+
 #: former names of IB time schemes, read as the current ones (the scene loader does the same:
 #: ``ibframe.scene``'s ``ib.scheme``)
 FORMER_SCHEME_NAMES = {"seed": "explicit"}

@@ -1,0 +1,140 @@
+"""``ibframe bench whole-blood``: time to science of the seed's whole-blood channel (Crowl &
+Fogelson 2010, section 4.2: 50 x 100 um, 1100 1/s, red cells packed to the hematocrit, 12
+platelets of 2.38 um) for each solver, grid and red-cell stiffness preset, in one run.
+
+For each combination: the dt a run would use and why (0.7 of the stiffest membrane's explicit-IB
+limit c sqrt(rho h^3 / E), capped by the LBM at the seed's tau or the FFT solver's Courant number
+at the centreline speed: ``validation.cases._cell_motion.capped_dt``), the seconds per step
+(median over blocks, after a warm-up), and so the simulated milliseconds per wall-clock hour;
+beside them where else a run's time goes: the packing and build (once), a guard (every
+``ib.guard_interval`` steps), an output frame (every ``output.interval``; velocity and markers)
+and a checkpoint, each timed alone and given as a fraction of the steps they accompany.
+"""
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+import warnings
+
+from ..base import Benchmark, Choices, Integer, LoadRecord, Real, SolverNames, Threads, \
+    Integers, options
+from ..cases import _cell_motion as cm
+from ..cases._common import DENSITY, VISCOSITY
+
+#: the seed's wall shear rate [1/s], channel [m] and output interval we count frames at [s]
+WALL_SHEAR_RATE = 1100.0
+WIDTH, LENGTH = 50e-6, 100e-6
+FRAME_INTERVAL = 5e-4
+
+
+@options
+class Options:
+    solvers: SolverNames() = ("lbm", "fftns")
+    """Fluid solvers, e.g. lbm,fftns (the default)."""
+    resolutions: Integers(ge=20, example="350,150") = (350, 150)
+    """Grid nodes across the 50 um channel, e.g. 350,150 (the default: the seed's h = 1/7 um
+    and a quick grid, h = 1/3 um)."""
+    presets: Choices("seed", "reduced") = ("seed", "reduced")
+    """Red-cell stiffness presets, e.g. seed,reduced (the default)."""
+    hematocrit: Real(ge=0, lt=0.6) = 0.4
+    """Red-cell area fraction. Default 0.4."""
+    steps: Integer(ge=1) = 20
+    """Steps per timed block. Default 20."""
+    blocks: Integer(ge=1) = 3
+    """Timed blocks (the median is reported). Default 3."""
+    threads: Threads() = 0
+    """Threads (0: automatic). Default 0."""
+
+
+def scene(solver: str, n: int, preset: str, hematocrit: float, dt: float, threads: int) -> dict:
+    h = WIDTH / n
+    return {"name": "bench_whole_blood", "solver": solver, "seed": 1,
+            "domain": {"length": f"{round(LENGTH / h) * h!r} m", "width": f"{WIDTH!r} m",
+                       "h": f"{h!r} m"},
+            "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
+            "flow": {"drive": "wall_shear_rate", "wall_shear_rate": f"{WALL_SHEAR_RATE!r} 1/s",
+                     "initial": "developed"},
+            "time": {"dt": f"{dt!r} s", "duration": "1 s"},
+            "packing": {"hematocrit": hematocrit, "platelets": 12,
+                        "platelet_diameter": "2.38 um", "preset": preset,
+                        "gap": f"{h / 2!r} m"},
+            "output": {"profile_plot": False, "interval": f"{FRAME_INTERVAL!r} s"},
+            "machine": {"threads": int(threads)}}
+
+
+def _median(fn, k: int, blocks: int) -> float:
+    out = []
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        for _ in range(k):
+            fn()
+        out.append((time.perf_counter() - t0) / k)
+    return statistics.median(out)
+
+
+def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks: int,
+        threads: int) -> dict:
+    """One combination (module docstring)."""
+    from ibframe.errors import IbframeWarning
+    from ibframe.scene import load_scene, scene_to_dict
+    from ibframe.simulation import build
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IbframeWarning)
+        probe = build(load_scene(scene(solver, n, preset, hematocrit, 1e-9, threads)))
+    pack_build = time.perf_counter() - t0
+    raw = scene_to_dict(probe.scene)             # the packed cells, reused
+    h = WIDTH / n
+    dt, why = cm.capped_dt(raw, solver, h, wall_speed=WALL_SHEAR_RATE * WIDTH / 4)
+    raw["time"]["dt"] = f"{dt!r} s"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IbframeWarning)
+        sim = build(load_scene(raw))
+    m, S = sim.model, sim.solver
+    m.step(3)                                    # warm-up (compilation, caches)
+    per_step = _median(lambda: m.step(steps), 1, blocks) / steps
+    guard = _median(sim.model.guard, 3, blocks)
+    with tempfile.TemporaryDirectory() as d:
+        from ibframe.io import OutputWriter
+        from ibframe.scene import scene_to_json
+        g, sc = S.ib_grid, sim.scene
+        w = OutputWriter(f"{d}/f.h5", scene_to_json(sc), S.name, S.report(), g.x,
+                         g.y[g.interior], fields=sc.output.fields, dt=dt)
+        w.enable_cells([c.kind for c in sc.cells], sim.cells.body_offsets())
+        fld = S.fields()
+        frame = _median(lambda: sim._write(w, fld), 2, blocks)
+        w.close()
+        ck = _median(lambda: sim.checkpoint(d), 1, 1)
+    steps_per_frame = FRAME_INTERVAL / dt
+    gi = sim.scene.ib.guard_interval
+    return {"solver": solver, "n_across": n, "h_m": h, "preset": preset,
+            "red_cells": sum(c.kind == "rbc" for c in sim.scene.cells),
+            "platelets": sum(c.kind == "platelet" for c in sim.scene.cells),
+            "markers": int(sim.structures.n_markers), "dt_s": dt, "dt_rule": why,
+            "seconds_per_step": per_step,
+            "simulated_ms_per_wall_hour": dt * 1e3 * 3600.0 / per_step,
+            "wall_hours_for_400_ms": 0.4 / dt * per_step / 3600.0,
+            "pack_and_build_seconds": pack_build,
+            "guard_seconds": guard, "guard_fraction": guard / (gi * per_step),
+            "frame_seconds": frame, "frame_fraction": frame / (steps_per_frame * per_step),
+            "checkpoint_seconds": ck}
+
+
+def run(o: Options) -> dict:
+    """``ibframe bench whole-blood`` (module docstring): every combination, in one run."""
+    from ibframe.threads import auto_threads
+    used = auto_threads(int(o.threads))
+    record = LoadRecord()
+    record.start()
+    rows = [one(s, n, p, o.hematocrit, o.steps, o.blocks, used)
+            for s in o.solvers for n in o.resolutions for p in o.presets]
+    record.stop()
+    return {"case": "whole-blood", "hematocrit": o.hematocrit, "threads": used,
+            "frame_interval_s": FRAME_INTERVAL, "rows": rows, **record.fields()}
+
+
+BENCHMARK = Benchmark("whole-blood", "time to science of the seed's whole-blood channel: dt, "
+                      "seconds per step and simulated ms per wall hour for each solver, grid and "
+                      "stiffness preset, with packing, guards, frames and checkpoints",
+                      Options, run)
