@@ -173,7 +173,10 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
         raise IbframeError(f"--average-from {average_from!r} s: must be >= 0 and before the "
                            f"end of the run ({base.time.duration:.6g} s)")
     s0 = base.seed if seed is None else seed
+    # absolute paths: the workers of a remote scheduler do not share this process's folder
     out = Path(output if output is not None else Path("results") / f"{base.name}_ensemble")
+    out = out.resolve()
+    scene_path = Path(scene_path).resolve()
     out.mkdir(parents=True, exist_ok=True)
     plan = []
     for i in range(runs):
