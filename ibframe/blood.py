@@ -251,13 +251,14 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
                 out[f"cfl_{d}_{w}"][n] = c[d][w]
         if plt_.any():
             out["platelet_y"][n] = cell_centroids(Xn, offsets, L)[plt_, 1]
-    out["wall_shear_rate_bottom"] = out["wall_shear_rate_top"] = np.full(len(X), np.nan)
+    for w in ("bottom", "top"):
+        out[f"wall_shear_rate_{w}"] = np.full(len(X), np.nan)
     if ux_mean is not None and len(y_nodes) > 2:
         from .flow import drive_of
         from .scene import load_scene
         from .delta import DELTA_KERNELS
-        walls = drive_of(load_scene(json.loads(scene_json))).walls
         sc = load_scene(json.loads(scene_json))
+        walls = drive_of(sc).walls
         # the FFT solver's walls are tethered IB points: skip the nodes their force reaches
         skip = 0 if sc.solver == "lbm" else DELTA_KERNELS[sc.ib.delta].support // 2
         b, tp = wall_shear_rates(ux_mean, float(y_nodes[1] - y_nodes[0]),

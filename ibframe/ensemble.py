@@ -75,6 +75,16 @@ def read_member(directory) -> "dict | None":
         return None
 
 
+def finished(directory, seed: int, duration: float) -> "dict | None":
+    """The run in ``directory`` as its ``member.json`` says (with read_back = True) if it has
+    this seed, reached ``duration`` [s] and its file is there; else None."""
+    m = read_member(directory)
+    if m is not None and m.get("seed") == seed and m["t"] >= duration * (1 - 1e-9) \
+            and Path(m["h5"]).is_file():
+        return dict(m, read_back=True)
+    return None
+
+
 def run_member(scene_path: str, overrides: list, directory: str, index: int,
                solver: "str | None" = None) -> dict:
     """One realisation (a Dask task; also callable directly): build the scene with
@@ -88,10 +98,9 @@ def run_member(scene_path: str, overrides: list, directory: str, index: int,
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     scene = load_scene(scene_path, overrides=overrides, solver=solver)
-    done = read_member(d)
-    if done is not None and done.get("seed") == scene.seed and \
-            done["t"] >= scene.time.duration * (1 - 1e-9) and Path(done["h5"]).is_file():
-        return dict(done, read_back=True)
+    done = finished(d, scene.seed, scene.time.duration)
+    if done is not None:
+        return done
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -188,10 +197,9 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
     members, failed = {}, []
     todo = []
     for i, s, ov, d in plan:
-        m = read_member(d)
-        if m is not None and m.get("seed") == s and m["t"] >= base.time.duration * (1 - 1e-9) \
-                and Path(m["h5"]).is_file():
-            members[i] = dict(m, read_back=True)
+        m = finished(d, s, base.time.duration)
+        if m is not None:
+            members[i] = m
         else:
             todo.append((i, s, ov, d))
     if members:
