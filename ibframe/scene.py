@@ -312,6 +312,15 @@ class Packing:
     outlines cannot cross unseen) and from a cell to a wall (at least h/2); default h."""
     max_attempts: Number(ge=1, integer=True) = 20000
     """Tries per cell before the packing gives up with an error naming the cell."""
+    arrangement: Literal["random", "structured"] = "random"
+    """'random': random sequential addition (jams near 37 % hematocrit at coarse grids, where the
+    gap is large against the cell); 'structured': the seed's start (Crowl & Fogelson 2010,
+    section 4.2: "placed in a structured way with some amount of randomness in both position
+    and rotation"), a staggered lattice of slots, each cell jittered inside its own slot and the
+    platelets spread evenly across the channel."""
+    angle_jitter_deg: Number(ge=0, le=90) = 30.0
+    """Largest rotation [degrees] of a cell from the flow direction in the 'structured'
+    arrangement (smaller where a slot is too tight for it)."""
 
 
 @scene_dataclass

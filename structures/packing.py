@@ -1,6 +1,7 @@
-"""Random packing of cells to a target hematocrit (the scene's ``[packing]`` table).
+"""Packing of cells to a target hematocrit (the scene's ``[packing]`` table).
 
-Random sequential addition: the red cells first (largest), then the platelets; each new cell
+``packing.arrangement = 'structured'`` is the seed's start (see :func:`_structured`); the
+default, 'random', is random sequential addition: the red cells first (largest), then the platelets; each new cell
 gets a uniform random centre (x in [0, Lx), y across the channel) and orientation from the run's
 generator and is kept if every one of its markers stays ``gap`` away from the walls and from the
 markers of every cell placed before (x periodic), and neither cell's centre lies inside the
@@ -92,6 +93,9 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
         return cKDTree(wrapped(np.concatenate([p for _, p, _ in placed])), boxsize=box)
 
     T = tree()
+    if pk.arrangement == "structured":
+        return _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, walls,
+                           rng)
     out = []
     for n, (kind, diam, R) in enumerate(todo):
         r_out = float(np.max(np.hypot(R[:, 0], R[:, 1])))
@@ -114,10 +118,7 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
                     continue
             placed.append((np.array([cx, cy]), P, r_out))
             T = tree()
-            out.append(Cell(kind=kind, center=(f"{cx!r} m", f"{cy!r} m"),
-                            angle_deg=math.degrees(ang),
-                            diameter=None if diam is None else f"{diam!r} m",
-                            preset=pk.preset if kind == "rbc" else None))
+            out.append(_cell_entry(kind, diam, cx, cy, ang, pk.preset))
             break
         else:
             raise PackingError(
@@ -125,7 +126,129 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
                 f"{pk.max_attempts} tries (packing.max_attempts) around {len(placed)} cells "
                 f"({len(scene.cells)} listed in [[cells]]); lower packing.hematocrit "
                 f"({pk.hematocrit:g}), packing.platelets ({pk.platelets}) or packing.gap "
-                f"({gap * 1e6:.3g} um), or change seed ({scene.seed})")
+                f"({gap * 1e6:.3g} um), or change seed ({scene.seed}); packing.arrangement = "
+                f"'structured' packs denser")
+    return out
+
+
+def _cell_entry(kind, diam, cx, cy, ang, preset) -> Cell:
+    return Cell(kind=kind, center=(f"{cx!r} m", f"{cy!r} m"), angle_deg=math.degrees(ang),
+                diameter=None if diam is None else f"{diam!r} m",
+                preset=preset if kind == "rbc" else None)
+
+
+def lattices(n: int, extent, gap: float, Lx: float, height: float) -> list:
+    """Columns and rows (nc, nr) of the staggered slot lattices that hold ``n`` cells of bounding
+    box ``extent`` = (ex, ey) [m] at rest orientation in an Lx x height strip: nc nr >= n slots
+    of Lx/nc x height/nr, each at least the box plus ``gap``; best first: the larger the smaller
+    relative slack (x or y), the more room jitter has both ways. Empty when none fits."""
+    ex, ey = extent
+    found = []
+    for nc in range(1, int(Lx // (ex + gap)) + 1):
+        for nr in range(-(-n // nc), int(height // (ey + gap)) + 1):
+            sx, sy = Lx / nc, height / nr
+            found.append((-min((sx - ex - gap) / ex, (sy - ey - gap) / ey), nc, nr))
+    return [(nc, nr) for _, nc, nr in sorted(found)]
+
+
+def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, walls, rng) -> list:
+    """The seed's structured start (Crowl & Fogelson 2010, section 4.2): the cells of ``todo``
+    in the slots of a staggered lattice (odd rows shifted half a slot; :func:`lattices`, the
+    first with enough slots free of the hand-listed cells), the
+    platelets' slots one per band of rows so that they start spread evenly across the channel,
+    the red cells' slots drawn at random among the rest. Each cell is turned by up to
+    ``packing.angle_jitter_deg`` (less where the slot is too tight) and moved at random inside
+    its slot less gap/2 on every side, so two cells' markers are always at least ``gap`` apart;
+    hand-listed cells are avoided by the marker test of the random packing (a slot they block is
+    swapped for a free one)."""
+    pk = scene.packing
+    y0 = wall_gap if walls else 0.0
+    height = width - 2.0 * wall_gap if walls else width
+    extent = np.max([np.ptp(R, axis=0) for _, _, R in todo], axis=0)
+    n = len(todo)
+    # hand-listed markers block the slots they come within the gap of; the first lattice with
+    # enough free slots left is taken
+    Ph = np.concatenate([p for _, p, _ in placed]) if placed else np.zeros((0, 2))
+    for nc, nr in lattices(n, extent, gap, Lx, height):
+        sx, sy = Lx / nc, height / nr
+        free = np.ones((nr, nc), dtype=bool)
+        for row in range(nr):
+            dx = (Ph[:, 0] - (0.5 + 0.5 * (row % 2)) * sx) % Lx
+            col = np.floor(dx / sx + 0.5).astype(int) % nc   # nearest slot centre in the row
+            near = ((np.abs(Ph[:, 1] - y0 - (row + 0.5) * sy) <= 0.5 * sy + gap)
+                    & (np.abs((dx - col * sx + 0.5 * Lx) % Lx - 0.5 * Lx) <= 0.5 * sx + gap))
+            free[row, col[near]] = False
+            # a marker near a slot edge blocks the neighbour too
+            edge = near & (np.abs((dx - col * sx + 0.5 * Lx) % Lx - 0.5 * Lx) > 0.5 * sx - gap)
+            side = np.sign((dx - col * sx + 0.5 * Lx) % Lx - 0.5 * Lx).astype(int)
+            free[row, (col[edge] + side[edge]) % nc] = False
+        if free.sum() >= n:
+            break
+    else:
+        raise PackingError(
+            f"packing: {n} cells ({extent[0] * 1e6:.3g} x {extent[1] * 1e6:.3g} um each, "
+            f"packing.gap = {gap * 1e6:.3g} um) do not fit a lattice of slots in the "
+            f"{Lx * 1e6:.4g} x {height * 1e6:.4g} um free strip"
+            + (f" beside the {len(placed)} cells listed in [[cells]]" if placed else "")
+            + f"; lower packing.hematocrit ({pk.hematocrit:g}), packing.platelets "
+            f"({pk.platelets}) or packing.gap")
+    kinds = [k for k, _, _ in todo]
+    n_pl = kinds.count("platelet")
+    slot_of = [None] * n
+    for k, i in enumerate(j for j, kind in enumerate(kinds) if kind == "platelet"):
+        row = min(nr - 1, int((k + rng.uniform()) * nr / n_pl))
+        rows = sorted(range(nr), key=lambda r: abs(r - row))
+        row = next(r for r in rows if free[r].any())
+        col = rng.choice(np.flatnonzero(free[row]))
+        free[row, col] = False
+        slot_of[i] = (row, col)
+    others = [i for i in range(n) if slot_of[i] is None]
+    cand = np.flatnonzero(free.ravel())
+    for i, s in zip(others, rng.choice(cand, size=len(others), replace=False)):
+        slot_of[i] = divmod(int(s), nc)
+        free.flat[s] = False
+    hand = None
+    if placed:
+        from scipy.spatial import cKDTree
+        hand = cKDTree(wrapped(np.concatenate([p for _, p, _ in placed])), boxsize=box)
+    max_ang = math.radians(pk.angle_jitter_deg)
+    out = []
+    for i, (kind, diam, R) in enumerate(todo):
+        row, col = slot_of[i]
+        for _swap in range(nr * nc):
+            xs = (col + 0.5 + 0.5 * (row % 2)) * sx
+            ys = y0 + (row + 0.5) * sy
+            for attempt in range(pk.max_attempts):
+                a = max_ang * (1.0 - (attempt + 1) / pk.max_attempts)   # 0 on the last try
+                ang = rng.uniform(-a, a) if a > 0 else 0.0
+                Q = place(R, (0.0, 0.0), ang)
+                lo, hi = Q.min(axis=0), Q.max(axis=0)
+                xr = (xs - 0.5 * sx + 0.5 * gap - lo[0], xs + 0.5 * sx - 0.5 * gap - hi[0])
+                yr = (ys - 0.5 * sy + 0.5 * gap - lo[1], ys + 0.5 * sy - 0.5 * gap - hi[1])
+                if xr[0] > xr[1] or yr[0] > yr[1]:
+                    continue
+                cx, cy = rng.uniform(*xr), rng.uniform(*yr)
+                P = Q + (cx, cy)
+                if hand is not None and (
+                        np.isfinite(hand.query(wrapped(P), k=1, distance_upper_bound=gap)[0]).any()
+                        or any(_contains(c0, p0, r0, cx % Lx, cy, P,
+                                         float(np.max(np.hypot(*Q.T))), Lx,
+                                         None if walls else width) for c0, p0, r0 in placed)):
+                    continue
+                out.append(_cell_entry(kind, diam, cx % Lx, cy, ang, pk.preset))
+                break
+            else:
+                if not free.any():
+                    raise PackingError(
+                        f"packing: cell {i + 1} of {n} ({kind}): its slot is blocked by the "
+                        f"cells listed in [[cells]] and no slot is left; lower "
+                        f"packing.hematocrit ({pk.hematocrit:g}) or packing.platelets "
+                        f"({pk.platelets})")
+                s = int(rng.choice(np.flatnonzero(free.ravel())))
+                free.flat[s] = False
+                row, col = divmod(s, nc)
+                continue
+            break
     return out
 
 

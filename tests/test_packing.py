@@ -63,6 +63,62 @@ def test_too_dense_packing_is_a_clear_error():
         packed(hct=0.58, platelets=0, gap="0.5 um", attempts=100)
 
 
+def _min_distance_between_cells(sim, Lx):
+    X, off = sim.structures.X, sim.cells.offsets
+    owner = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    dx = X[:, None, 0] - X[None, :, 0]
+    dx -= Lx * np.round(dx / Lx)
+    d = np.hypot(dx, X[:, None, 1] - X[None, :, 1])
+    d[owner[:, None] == owner[None, :]] = np.inf
+    return d.min()
+
+
+LONG = {"length": "50 um"}
+
+
+def test_structured_packing_reaches_a_hematocrit_the_random_one_jams_at():
+    """40 % with 4 platelets in a 50 x 20 um channel, the gap h/2 (the marker spacing): random sequential addition jams (the error), the
+    seed's structured start places all of them, every marker pair of two cells >= the gap, every
+    marker >= the gap from the walls, and the platelets one per band of the channel (sorted by
+    height, platelet k lies in the k-th of 4 equal bands, give or take one slot row)."""
+    with pytest.raises(SceneError, match="packing.arrangement = 'structured' packs denser"):
+        packed(hct=0.4, platelets=4, gap="0.25 um", attempts=2000, domain=LONG)
+    sim = packed(hct=0.4, platelets=4, gap="0.25 um", domain=LONG,
+                 packing={"arrangement": "structured"})
+    kinds = [c.kind for c in sim.scene.cells]
+    ms = sim.cells
+    rbc_area = abs(ms.areas(ms.initial_positions())[kinds.index("rbc")])
+    assert kinds.count("rbc") == round(0.4 * 50e-6 * 20e-6 / rbc_area)
+    assert kinds.count("platelet") == 4
+    X = sim.structures.X
+    assert X[:, 1].min() >= 0.25e-6 * (1 - 1e-12) and X[:, 1].max() <= 20e-6 - 0.25e-6 * (1 - 1e-12)
+    assert _min_distance_between_cells(sim, 50e-6) >= 0.25e-6 * (1 - 1e-12)
+    angles = [abs(c.angle_deg) for c in sim.scene.cells]
+    assert max(angles) <= 30.0 and np.ptp(angles) > 1.0      # jittered, within the limit
+    yp = np.sort([c.center[1] for c in sim.scene.cells if c.kind == "platelet"])
+    from structures.packing import lattices
+    from structures.shapes import rest_shape
+    ext = np.ptp(rest_shape("rbc", 0.5 * H, None), axis=0)
+    nc, nr = lattices(len(kinds), ext, 0.25e-6, 50e-6, 19.5e-6)[0]
+    band = 19.5e-6 / 4
+    for k, y in enumerate(yp):
+        assert 0.25e-6 + k * band - 19.5e-6 / nr <= y <= 0.25e-6 + (k + 1) * band + 19.5e-6 / nr
+
+
+def test_structured_packing_goes_around_hand_listed_cells_and_keeps_its_seed():
+    """A hand-listed cell blocks the slots it sits on: they are swapped for free ones, no packed
+    marker comes within the gap of it; the same seed gives the same cells, another seed others."""
+    extra = dict(cells=[{"kind": "rbc", "center": ["20 um", "10 um"], "angle_deg": 90}],
+                 packing={"arrangement": "structured"})
+    a = packed(seed=2, hct=0.25, platelets=2, gap="0.5 um", **extra)
+    b = packed(seed=2, hct=0.25, platelets=2, gap="0.5 um", **extra)
+    c = packed(seed=3, hct=0.25, platelets=2, gap="0.5 um", **extra)
+    np.testing.assert_array_equal(a.structures.X, b.structures.X)
+    assert not np.array_equal(a.structures.X, c.structures.X)
+    assert len(a.scene.cells) == 1 + round(0.25 * 40e-6 * 20e-6 / 14.227e-12) + 2
+    assert _min_distance_between_cells(a, 40e-6) >= 0.5e-6 * (1 - 1e-12)
+
+
 def test_checkpoint_carries_the_generator_state(tmp_path):
     """A run that drew random numbers before its checkpoint restarts with the generator where it
     was: the draws after the restart equal those of the uninterrupted run."""

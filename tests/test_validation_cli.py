@@ -127,6 +127,7 @@ ERRORS = [
     (["validate", "cell-free-layer", "--sample", "1", "--t-end", "0.01"], "--sample must be <= --t-end"),
     (["validate", "cell-free-layer", "--seed", "-1"], "--seed must be a whole number >= 0"),
     (["validate", "cell-free-layer", "--rows", ""], "--rows must be a file path"),
+    (["validate", "cell-free-layer", "--arrangement", "x"], "--arrangement must be one of 'structured', 'random'"),
     (["validate", "cell-free-layer", "--threads", "-1"], "--threads must be"),
     (["validate", "rbc-stiffness", "--t-end", "0"], "--t-end must be > 0 s"),
     (["validate", "rbc-stiffness", "--shear-rate", "-1"], "--shear-rate must be a number > 0"),
@@ -207,7 +208,7 @@ def test_every_flag_of_every_case_and_benchmark_has_an_error_in_the_table():
 
     from ibframe.registry import BENCHMARKS, CASES, available, lookup
     words = {"solver", "fluid", "collision", "precision", "schemes", "advection",
-             "resolutions_only", "with_force", "quick", "preset", "delta", "kernels",
+             "resolutions_only", "with_force", "quick", "preset", "delta", "kernels", "arrangement",
              "measure_stability"}
     for group, command in ((CASES, "validate"), (BENCHMARKS, "bench")):
         for name in available(group):

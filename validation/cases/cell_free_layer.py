@@ -47,6 +47,9 @@ class Options:
     """Red-cell area fraction (2D hematocrit). Default 0.4."""
     platelets: Integer(ge=0) = 0
     """Platelets packed with the red cells. Default 0 (the layer is the red cells')."""
+    arrangement: Choice("structured", "random") = "structured"
+    """How the cells start (``packing.arrangement``): the seed's structured lattice with jitter,
+    or random sequential addition (jams near 37 % on grids of h = 0.5 um). Default structured."""
     preset: Choice("reduced", "seed") = "reduced"
     """Red-cell moduli: reduced (K = 4 dyn/cm) or seed (Table I). Default reduced."""
     width: Real(gt=0) = 50.0
@@ -83,10 +86,10 @@ def channel_scene(o: Options, n: int, dt: float, cells: "list | None" = None) ->
            "output": {"profile_plot": False},
            "machine": {"threads": int(o.threads)}}
     if cells is None:
-        # the smallest gap the packing allows (the marker spacing h/2): 40 % packs at 0.5 um
+        # the smallest gap the packing allows (the marker spacing h/2)
         raw["packing"] = {"hematocrit": o.hematocrit, "platelets": o.platelets,
                           "platelet_diameter": "2.38 um", "preset": o.preset,
-                          "gap": f"{h / 2!r} m"}
+                          "gap": f"{h / 2!r} m", "arrangement": o.arrangement}
     else:
         raw["cells"] = cells
     return raw
