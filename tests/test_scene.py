@@ -136,3 +136,25 @@ def test_example_scenes_validate(name):
     sc = load_scene(EXAMPLES / name)
     if name == "whole_blood_40.toml":
         assert grid_shape(sc.domain) == (700, 350) and sc.packing.hematocrit == 0.4
+
+
+@pytest.mark.parametrize("hct", [20, 40])
+def test_quick_whole_blood_scenes_pack_and_run_below_the_membrane_limit(hct):
+    """The quick presets pack their hematocrit at h = 0.5 um (the structured start: the random
+    one jams there at 40 %) and their dt is 0.67 of the reduced red cell's explicit-IB limit
+    (to 1 %), below the 0.7 the validation cases use, as their comment says."""
+    import warnings
+
+    from ibframe.errors import IbframeWarning
+    from ibframe.simulation import build
+    sc = load_scene(EXAMPLES / f"whole_blood_{hct}_quick.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IbframeWarning)
+        sim = build(sc)
+    kinds = [c.kind for c in sim.scene.cells]
+    ms = sim.cells
+    area = abs(ms.areas(ms.initial_positions())[kinds.index("rbc")])
+    assert kinds.count("rbc") == round(hct / 100 * 100e-6 * 50e-6 / area)
+    assert kinds.count("platelet") == 12
+    assert {c.preset for c in sim.scene.cells if c.kind == "rbc"} == {"reduced"}
+    assert sc.time.dt == pytest.approx(0.673 * sim.membrane_dt_limit()[0], rel=0.01)
