@@ -472,7 +472,8 @@ def make_parser() -> argparse.ArgumentParser:
         "placements) as Dask tasks, each writing OUT/run_<i>/NAME.h5 with checkpoints; then "
         "pool the finished runs' platelets into the folded lateral histogram and its near-wall "
         "excess with bootstrap intervals, and each run's cell-free layer (OUT/ensemble.json, "
-        "ensemble.h5, ensemble.png). Rerun the same command to resume what is unfinished.")
+        "ensemble.h5, ensemble.png; the layer and the platelets against time in "
+        "ensemble_series.png). Rerun the same command to resume what is unfinished.")
     e.add_argument("scene", help="scene TOML file (with a [packing] table)")
     e.add_argument("--runs", type=int, required=True, metavar="N", help="realisations (>= 1)")
     e.add_argument("--seed", type=int, metavar="S",

@@ -22,7 +22,9 @@ read. ``ibframe ensemble SCENE --runs N`` makes that a command:
   later half of the run) into the folded lateral concentration and its near-wall excess with
   bootstrap intervals over platelets (:func:`ibframe.blood.near_wall_excess`), and gives each
   run's cell-free layer (:func:`ibframe.blood.cell_free_layer`, both definitions) over the
-  same window.
+  same window; ``ensemble.h5`` also keeps every run's time series (``/series/run_<i>``: t,
+  the layer at each wall by both definitions, the platelets' lateral positions) and
+  ``OUT/ensemble_series.png`` draws them against time (the seed's Figs. 8 and 10).
 """
 from __future__ import annotations
 
@@ -269,14 +271,20 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     "excess" (near_wall_excess of all platelets pooled: each platelet of each run one unit), and
     "cfl_membrane_um" / "cfl_centres_um" / "wall_shear_rate_1_s" ({"mean", "sem", "values"}
     over runs and both walls; the wall shear rate as the seed measures it, the time average of
-    the velocity gradient at the wall, :func:`ibframe.blood.wall_shear_rates`)} or, with no
-    finished run, the same keys empty."""
+    the velocity gradient at the wall, :func:`ibframe.blood.wall_shear_rates`), "series" (one
+    dict per run: "index", "seed", and every frame's "t" [s], "cfl_membrane_bottom/top",
+    "cfl_centres_bottom/top" [m], "platelet_y" (frames, platelets) [m]; arrays, kept out of the
+    JSON by :func:`write_aggregate`) and "width_m"} or, with no finished run, the same keys
+    empty."""
     from .blood import blood_series, near_wall_excess
     t_from = scene.time.duration / 2 if average_from is None else float(average_from)
-    units, rows, frames_used = [], [], 0
+    units, rows, frames_used, series = [], [], 0, []
     W = None
     for m in members:
         s = blood_series(m["h5"])
+        series.append({"index": m["index"], "seed": m["seed"], **{
+            k: s[k] for k in ("t", "cfl_membrane_bottom", "cfl_membrane_top",
+                              "cfl_centres_bottom", "cfl_centres_top", "platelet_y")}})
         W = s["width_m"]
         use = s["t"] >= t_from - 1e-12
         frames_used += int(use.sum())
@@ -296,7 +304,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
                                ["excess_ratio"] if mine else None)
         rows.append(row)
     out = {"members": rows, "window_s": [t_from, scene.time.duration],
-           "platelets_pooled": len(units), "frames_used": frames_used, "excess": None}
+           "platelets_pooled": len(units), "frames_used": frames_used, "excess": None,
+           "series": series, "width_m": W}
     if units:
         ex = near_wall_excess(units, 0.0, W, bins, n_boot=n_boot, seed=seed)
         out["excess"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
@@ -313,11 +322,13 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
 def write_aggregate(result: dict, out: Path) -> dict:
     """``ensemble.json`` (everything), ``ensemble.h5`` (the pooled histogram: /histogram
     bin_centres_m, concentration, concentration_ci; attrs: excess_ratio, its interval, the peak
-    distance [m], platelets pooled, runs) and ``ensemble.png`` in ``out``. Returns the paths."""
+    distance [m], platelets pooled, runs; /series/run_<i>: each run's time series) and
+    ``ensemble.png``, ``ensemble_series.png`` in ``out``. Returns the paths."""
     import h5py
     out = Path(out)
     paths = {"json": out / "ensemble.json"}
-    _write_json(paths["json"], result)
+    series = result.get("series") or []
+    _write_json(paths["json"], {k: v for k, v in result.items() if k != "series"})
     ex = result.get("excess")
     if ex is not None:
         paths["h5"] = out / "ensemble.h5"
@@ -334,10 +345,19 @@ def write_aggregate(result: dict, out: Path) -> dict:
             g.attrs["peak_distance_ci_m"] = np.asarray(ex["peak_distance_ci_m"], dtype=float)
             f.attrs["runs_finished"] = result.get("finished", len(result["members"]))
             f.attrs["window_s"] = np.asarray(result["window_s"])
-            f.attrs["summary"] = json.dumps(result, default=float)
+            f.attrs["summary"] = json.dumps({k: v for k, v in result.items() if k != "series"},
+                                            default=float)
+            for r in series:
+                g = f.create_group(f"series/run_{r['index']:03d}")
+                g.attrs["seed"] = r["seed"]
+                for k, v in r.items():
+                    if k not in ("index", "seed"):
+                        g.create_dataset(k, data=np.asarray(v, dtype=float))
         os.replace(tmp, paths["h5"])
-        from .plots import plot_ensemble
+        from .plots import plot_ensemble, plot_ensemble_series
         paths["png"] = plot_ensemble(result, out / "ensemble.png")
+        if series:
+            paths["series_png"] = plot_ensemble_series(result, out / "ensemble_series.png")
     return paths
 
 

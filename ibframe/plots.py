@@ -981,3 +981,53 @@ def plot_ensemble(result: dict, path) -> Path:
         return _save_atomic(path, save)
     finally:
         plt.close(fig)
+
+
+def plot_ensemble_series(result: dict, path) -> Path:
+    """An ensemble against time (Crowl & Fogelson 2010, Figs. 8 and 10): the cell-free layer
+    [µm] by the outermost membranes and by the cell centres (each run thin, the mean of both
+    walls; the runs' mean thick), and every platelet's lateral position [µm] (one colour per
+    run), the averaging window shaded. ``result``: :func:`ibframe.ensemble.aggregate`'s dict
+    (with "series")."""
+    plt = pyplot()
+    path = Path(path)
+    series = result["series"]
+    fig, axs = plt.subplots(1, 3, figsize=(12.0, 3.8), dpi=110)
+    lo, hi = (v * 1e3 for v in result["window_s"])
+    for ax, d, label in ((axs[0], "membrane", "outermost membranes"),
+                         (axs[1], "centres", "cell centres")):
+        runs = []
+        for k, r in enumerate(series):
+            t = np.asarray(r["t"]) * 1e3
+            c = 0.5 * (np.asarray(r[f"cfl_{d}_bottom"]) + np.asarray(r[f"cfl_{d}_top"])) * 1e6
+            ax.plot(t, c, lw=0.8, color=f"C{k % 10}", alpha=0.6)
+            runs.append((t, c))
+        n = min(len(t) for t, _ in runs)
+        if n:
+            ax.plot(runs[0][0][:n], np.nanmean([c[:n] for _, c in runs], axis=0), lw=2.2,
+                    color="k", label=f"mean of {len(runs)} runs")
+        ax.axvspan(lo, hi, color="0.9", zorder=0)
+        ax.set_xlabel("t [ms]")
+        ax.set_ylabel(f"cell-free layer by {label} [µm]")
+        ax.legend(fontsize=8)
+    for k, r in enumerate(series):
+        t = np.asarray(r["t"]) * 1e3
+        py = np.asarray(r["platelet_y"]) * 1e6
+        for j in range(py.shape[1] if py.ndim == 2 else 0):
+            axs[2].plot(t, py[:, j], lw=0.7, color=f"C{k % 10}",
+                        label=f"run {r['index']} (seed {r['seed']})" if j == 0 else None)
+    W = result.get("width_m")
+    if W:
+        axs[2].set_ylim(0, W * 1e6)
+    axs[2].axvspan(lo, hi, color="0.9", zorder=0)
+    axs[2].set_xlabel("t [ms]")
+    axs[2].set_ylabel("platelet lateral position y [µm]")
+    axs[2].legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+
+    def save(tmp):
+        fig.savefig(tmp, format="png")
+    try:
+        return _save_atomic(path, save)
+    finally:
+        plt.close(fig)

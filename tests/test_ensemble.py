@@ -87,8 +87,18 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
     with h5py.File(out / "ensemble.h5") as f:
         assert f["histogram"].attrs["units"] == 9
         np.testing.assert_allclose(f["histogram/concentration"][...], ref["concentration"])
+        # the time series of each run, as blood_series reads them from its file
+        for i in range(3):
+            s = blood_series(out / f"run_{i:03d}" / "tiny_blood.h5")
+            g = f[f"series/run_{i:03d}"]
+            assert g.attrs["seed"] == 5 + i
+            np.testing.assert_array_equal(g["t"][...], s["t"])
+            np.testing.assert_array_equal(g["platelet_y"][...], s["platelet_y"])
+            np.testing.assert_array_equal(g["cfl_membrane_top"][...], s["cfl_membrane_top"])
     assert json.loads((out / "ensemble.json").read_text())["platelets_pooled"] == 9
+    assert "series" not in json.loads((out / "ensemble.json").read_text())
     assert (out / "ensemble.png").stat().st_size > 1000
+    assert (out / "ensemble_series.png").stat().st_size > 1000
     again = en.run_ensemble(scene, 3, scheduler=scheduler, output=out, progress=False,
                             log=lambda *a: None)
     assert all(m.get("read_back") for m in again["members"])
@@ -110,7 +120,8 @@ def test_a_failed_run_is_reported_and_the_others_are_kept(scene, tmp_path):
 
 def test_an_unfinished_run_resumes_from_its_checkpoint_bit_for_bit(scene, tmp_path, scheduler):
     """Run 0 stopped at half its duration (its end checkpoint there, as a killed run leaves
-    one); the ensemble continues it from that checkpoint and its file equals the file of an
+    one, and as a run of an earlier, shorter stage of the study ends: member.json at 2e-6 s);
+    the ensemble continues it from that checkpoint and its file equals the file of an
     ensemble that ran it in one go, frame for frame, bit for bit."""
     whole = tmp_path / "whole"
     en.run_ensemble(scene, 1, scheduler=scheduler, output=whole, progress=False,
