@@ -392,6 +392,15 @@ def _cmd_ensemble(args) -> int:
     return 1 if result["failed"] else 0
 
 
+def _cmd_blood(args) -> int:
+    from .ensemble import pool_runs, summary_lines
+    result = pool_runs(args.runs, _time_arg("--average-from", args.average_from), args.output)
+    for line in summary_lines(result):
+        print(line)
+    print(f"ibframe: wrote {result['output']}/blood.json")
+    return 0
+
+
 def _first_line(obj) -> str:
     doc = (getattr(obj, "__doc__", None) or "").strip()
     return doc.splitlines()[0].rstrip(".") if doc else ""
@@ -497,6 +506,22 @@ def make_parser() -> argparse.ArgumentParser:
                    "half the duration)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_ensemble)
+
+    b = sub.add_parser(
+        "blood", help="the cell-free layer, wall shear rate and platelet excess of finished runs",
+        description="Read one or more runs' HDF5 files (ibframe run's output, with red cells, "
+        "platelets and walls) and pool them as an ensemble does: the cell-free layer at each "
+        "wall by both definitions, the wall shear rate reached, the platelets' folded lateral "
+        "histogram and near-wall excess with bootstrap intervals, over the later half of the "
+        "shortest run (or from --average-from); writes blood.json, blood.h5 (/histogram, "
+        "/series), blood.png and blood_series.png.")
+    b.add_argument("runs", nargs="+", metavar="RUN.h5", help="the runs' HDF5 files")
+    b.add_argument("--average-from", metavar="TIME",
+                   help="start of the averaging window, simulated time, e.g. '200 ms' (default: "
+                   "half the shortest run)")
+    b.add_argument("--output", metavar="DIR",
+                   help="folder for the files (default: the first run's folder)")
+    b.set_defaults(func=_cmd_blood)
 
     pl = sub.add_parser("plot", help="draw a run: flow and cell outlines, optionally a GIF")
     from .plots import add_plot_arguments

@@ -262,9 +262,9 @@ def _cores() -> int:
 
 
 def aggregate(members: list, scene, average_from: "float | None" = None, bins: int = 25,
-              n_boot: int = 2000, seed: int = 0) -> dict:
+              n_boot: int = 2000, seed: int = 0, t_end: "float | None" = None) -> dict:
     """Pool finished runs (``members``: run_member's dicts) over the averaging window [t_from,
-    end] (t_from = ``average_from``, default half the scene's duration).
+    t_end] (t_end default the scene's duration; t_from = ``average_from``, default t_end / 2).
 
     Returns {"members": [{..., "platelets", "cfl_membrane_um" [bottom, top], "cfl_centres_um"
     [bottom, top], "excess_ratio"}], "window_s" [t_from, t_end], "platelets_pooled", "frames_used",
@@ -277,7 +277,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     JSON by :func:`write_aggregate`) and "width_m"} or, with no finished run, the same keys
     empty."""
     from .blood import blood_series, near_wall_excess
-    t_from = scene.time.duration / 2 if average_from is None else float(average_from)
+    t_end = scene.time.duration if t_end is None else float(t_end)
+    t_from = t_end / 2 if average_from is None else float(average_from)
     units, rows, frames_used, series = [], [], 0, []
     W = None
     for m in members:
@@ -303,7 +304,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         row["excess_ratio"] = (near_wall_excess(mine, 0.0, W, bins, n_boot=200, seed=seed)
                                ["excess_ratio"] if mine else None)
         rows.append(row)
-    out = {"members": rows, "window_s": [t_from, scene.time.duration],
+    out = {"members": rows, "window_s": [t_from, t_end],
            "platelets_pooled": len(units), "frames_used": frames_used, "excess": None,
            "series": series, "width_m": W}
     if units:
@@ -319,20 +320,66 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     return out
 
 
-def write_aggregate(result: dict, out: Path) -> dict:
+def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> dict:
+    """The statistics of :func:`aggregate` for runs written by ``ibframe run`` (or any
+    ``NAME.h5`` with cells and walls): each file one member, pooled over [t_from, t_end], t_end
+    the earliest last frame among the files and t_from ``average_from`` (default t_end / 2).
+    Written as ``blood.json``, ``blood.h5``, ``blood.png``, ``blood_series.png`` in ``output``
+    (default: the first file's folder). Raises IbframeError, naming the file, for a file that is
+    missing, not a run's output, or without red cells and walls."""
+    import h5py
+
+    from .scene import load_scene
+    if not paths:
+        raise IbframeError("ibframe blood: give at least one run's HDF5 file")
+    members, scene, ends = [], None, []
+    for i, p in enumerate(paths):
+        p = Path(p)
+        if not p.is_file():
+            raise IbframeError(f"{str(p)!r}: no such file")
+        try:
+            with h5py.File(p, "r") as f:
+                raw = json.loads(f.attrs["scene"])
+                t = f["frames/time"][...]
+                has_cells = "markers" in f
+        except (OSError, KeyError, ValueError) as exc:
+            why = str(exc).split("(")[0].strip() or type(exc).__name__
+            raise IbframeError(f"{str(p)!r}: not a run's output file ({why})") from None
+        sc = load_scene(raw)
+        if not has_cells or sc.domain.y_boundary != "walls":
+            raise IbframeError(f"{str(p)!r}: a run without cells or without walls has no "
+                               "cell-free layer or platelet profile")
+        scene = scene or sc
+        ends.append(float(t[-1]) if len(t) else 0.0)
+        members.append({"index": i, "seed": int(sc.seed), "h5": str(p.resolve()),
+                        "t": ends[-1]})
+    t_end = min(ends)
+    if average_from is not None and not 0 <= average_from < t_end:
+        raise IbframeError(f"--average-from {average_from!r} s: must be >= 0 and before the "
+                           f"earliest end of the runs ({t_end:.6g} s)")
+    result = aggregate(members, scene, average_from, t_end=t_end)
+    out = Path(output) if output is not None else Path(paths[0]).resolve().parent
+    out.mkdir(parents=True, exist_ok=True)
+    result.update(runs=len(paths), finished=len(paths), failed=[], output=str(out.resolve()))
+    write_aggregate(result, out, prefix="blood")
+    return result
+
+
+def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
     """``ensemble.json`` (everything), ``ensemble.h5`` (the pooled histogram: /histogram
     bin_centres_m, concentration, concentration_ci; attrs: excess_ratio, its interval, the peak
     distance [m], platelets pooled, runs; /series/run_<i>: each run's time series) and
-    ``ensemble.png``, ``ensemble_series.png`` in ``out``. Returns the paths."""
+    ``ensemble.png``, ``ensemble_series.png`` in ``out`` (``prefix`` instead of "ensemble"
+    where given). Returns the paths."""
     import h5py
     out = Path(out)
-    paths = {"json": out / "ensemble.json"}
+    paths = {"json": out / f"{prefix}.json"}
     series = result.get("series") or []
     _write_json(paths["json"], {k: v for k, v in result.items() if k != "series"})
     ex = result.get("excess")
     if ex is not None:
-        paths["h5"] = out / "ensemble.h5"
-        tmp = paths["h5"].with_name("ensemble.h5.tmp")
+        paths["h5"] = out / f"{prefix}.h5"
+        tmp = paths["h5"].with_name(f"{prefix}.h5.tmp")
         with h5py.File(tmp, "w") as f:
             g = f.create_group("histogram")
             g.create_dataset("bin_centres_m", data=np.asarray(ex["bin_centres_m"]))
@@ -355,9 +402,9 @@ def write_aggregate(result: dict, out: Path) -> dict:
                         g.create_dataset(k, data=np.asarray(v, dtype=float))
         os.replace(tmp, paths["h5"])
         from .plots import plot_ensemble, plot_ensemble_series
-        paths["png"] = plot_ensemble(result, out / "ensemble.png")
+        paths["png"] = plot_ensemble(result, out / f"{prefix}.png")
         if series:
-            paths["series_png"] = plot_ensemble_series(result, out / "ensemble_series.png")
+            paths["series_png"] = plot_ensemble_series(result, out / f"{prefix}_series.png")
     return paths
 
 

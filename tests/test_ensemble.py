@@ -103,6 +103,15 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
                             log=lambda *a: None)
     assert all(m.get("read_back") for m in again["members"])
     assert again["excess"]["excess_ratio"] == r["excess"]["excess_ratio"]
+    # ibframe blood on the three files: the same pool over the same window (their last frame)
+    from ibframe.cli import main
+    files = [str(out / f"run_{i:03d}" / "tiny_blood.h5") for i in range(3)]
+    assert main(["blood", *files, "--output", str(tmp_path / "bl")]) == 0
+    b = json.loads((tmp_path / "bl" / "blood.json").read_text())
+    assert b["window_s"] == pytest.approx([2e-6, 4e-6], rel=1e-9)
+    assert b["excess"]["excess_ratio"] == pytest.approx(r["excess"]["excess_ratio"], rel=1e-12)
+    assert b["cfl_membrane_um"]["mean"] == pytest.approx(r["cfl_membrane_um"]["mean"], rel=1e-12)
+    assert (tmp_path / "bl" / "blood_series.png").stat().st_size > 1000
 
 
 def test_a_failed_run_is_reported_and_the_others_are_kept(scene, tmp_path):
@@ -156,6 +165,24 @@ def test_bad_arguments_are_refused_before_any_work(scene, tmp_path, monkeypatch)
         en.run_ensemble(scene, 2, scheduler="tcp://127.0.0.1:9", output=tmp_path / "z",
                         progress=False, log=lambda *a: None)
     assert not (tmp_path / "x").exists()
+
+
+def test_blood_refuses_what_is_not_a_run_with_cells(tmp_path, capsys):
+    """ibframe blood: a missing file, a file that is not HDF5, and a run without cells each get
+    one line naming the file."""
+    from ibframe.cli import main
+    (tmp_path / "x.h5").write_text("not hdf5")
+    with h5py.File(tmp_path / "flow.h5", "w") as f:
+        f.attrs["scene"] = json.dumps({"name": "f", "domain": {"length": "10 um", "width":
+                                       "10 um", "h": "1 um"}, "fluid": {"viscosity": "1 cP"},
+                                       "time": {"dt": "1e-8 s", "duration": "1e-7 s"}})
+        f.create_dataset("frames/time", data=np.zeros(1))
+    for path, words in ((tmp_path / "none.h5", "no such file"),
+                        (tmp_path / "x.h5", "not a run's output file"),
+                        (tmp_path / "flow.h5", "a run without cells or without walls")):
+        assert main(["blood", str(path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"error: {str(path)!r}: {words}")
 
 
 def test_the_command_refuses_a_time_without_its_unit(scene, capsys):
