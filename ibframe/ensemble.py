@@ -270,7 +270,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     [bottom, top], "excess_ratio"}], "window_s" [t_from, t_end], "platelets_pooled", "frames_used",
     "excess" (near_wall_excess of all platelets pooled: each platelet of each run one unit), and
     "cfl_membrane_um" / "cfl_centres_um" / "wall_shear_rate_1_s" ({"mean", "sem", "values"}
-    over runs and both walls; the wall shear rate as the seed measures it, the time average of
+    over runs and both walls; "cfl_membrane_start_um" / "cfl_centres_start_um" the same for
+    the first frame, the layer the placement began with; the wall shear rate as the seed measures it, the time average of
     the velocity gradient at the wall, :func:`ibframe.blood.wall_shear_rates`), "series" (one
     dict per run: "index", "seed", and every frame's "t" [s], "cfl_membrane_bottom/top",
     "cfl_centres_bottom/top" [m], "platelet_y" (frames, platelets) [m]; arrays, kept out of the
@@ -297,6 +298,10 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         for d in ("membrane", "centres"):
             row[f"cfl_{d}_um"] = [float(np.nanmean(s[f"cfl_{d}_{w}"][use]) * 1e6)
                                   if use.any() else None for w in ("bottom", "top")]
+            # the layer of the first frame: what the placement started with
+            row[f"cfl_{d}_start_um"] = [float(s[f"cfl_{d}_{w}"][0] * 1e6)
+                                        if len(s["t"]) and np.isfinite(s[f"cfl_{d}_{w}"][0])
+                                        else None for w in ("bottom", "top")]
         row["wall_shear_rate_1_s"] = [float(np.nanmean(s[f"wall_shear_rate_{w}"][use]))
                                       if use.any() and np.isfinite(
                                           s[f"wall_shear_rate_{w}"][use]).any() else None
@@ -311,7 +316,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         ex = near_wall_excess(units, 0.0, W, bins, n_boot=n_boot, seed=seed)
         out["excess"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                          for k, v in ex.items()}
-    for key in ("cfl_membrane_um", "cfl_centres_um", "wall_shear_rate_1_s"):
+    for key in ("cfl_membrane_um", "cfl_centres_um", "cfl_membrane_start_um",
+                "cfl_centres_start_um", "wall_shear_rate_1_s"):
         vals = [v for r in rows for v in r[key] if v is not None and math.isfinite(v)]
         out[key] = ({"mean": float(np.mean(vals)),
                                "sem": float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
@@ -426,8 +432,10 @@ def summary_lines(result: dict) -> list:
         c = result.get(f"cfl_{d}_um")
         if c is not None:
             sem = f" +- {c['sem']:.2g}" if c["sem"] is not None else ""
+            c0 = result.get(f"cfl_{d}_start_um")
+            start = f"; {c0['mean']:.3g} um in the first frame" if c0 is not None else ""
             lines.append(f"ibframe: cell-free layer (by {by}): {c['mean']:.3g}{sem} um "
-                         f"(mean over {c['values']} run-walls)")
+                         f"(mean over {c['values']} run-walls{start})")
     c = result.get("wall_shear_rate_1_s")
     if c is not None:
         sem = f" +- {c['sem']:.2g}" if c["sem"] is not None else ""

@@ -32,9 +32,9 @@ FRAME_INTERVAL = 5e-4
 class Options:
     solvers: SolverNames() = ("lbm", "fftns")
     """Fluid solvers, e.g. lbm,fftns (the default)."""
-    resolutions: Integers(ge=20, example="350,150") = (350, 150)
-    """Grid nodes across the 50 um channel, e.g. 350,150 (the default: the seed's h = 1/7 um
-    and a quick grid, h = 1/3 um)."""
+    resolutions: Integers(ge=20, example="350,150,100") = (350, 150, 100)
+    """Grid nodes across the 50 um channel, e.g. 350,150,100 (the default: the seed's
+    h = 1/7 um, h = 1/3 um, and the quick preset's h = 0.5 um)."""
     presets: Choices("seed", "reduced") = ("seed", "reduced")
     """Red-cell stiffness presets, e.g. seed,reduced (the default)."""
     hematocrit: Real(ge=0, lt=0.6) = 0.4
