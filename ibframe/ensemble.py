@@ -288,7 +288,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
             k: s[k] for k in ("t", "cfl_membrane_bottom", "cfl_membrane_top",
                               "cfl_centres_bottom", "cfl_centres_top", "platelet_y")}})
         W = s["width_m"]
-        use = s["t"] >= t_from - 1e-12
+        use = (s["t"] >= t_from - 1e-12) & (s["t"] <= t_end * (1 + 1e-9) + 1e-15)
         frames_used += int(use.sum())
         row = dict(m)
         py = s["platelet_y"][use]
@@ -355,6 +355,10 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> 
         if not has_cells or sc.domain.y_boundary != "walls":
             raise IbframeError(f"{str(p)!r}: a run without cells or without walls has no "
                                "cell-free layer or platelet profile")
+        if scene is not None and abs(sc.domain.width - scene.domain.width) > 1e-9 * scene.domain.width:
+            raise IbframeError(f"{str(p)!r}: its channel is {sc.domain.width * 1e6:.4g} um wide, "
+                               f"the first run's {scene.domain.width * 1e6:.4g} um: pool runs of "
+                               "one channel")
         scene = scene or sc
         ends.append(float(t[-1]) if len(t) else 0.0)
         members.append({"index": i, "seed": int(sc.seed), "h5": str(p.resolve()),
@@ -383,10 +387,12 @@ def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
     series = result.get("series") or []
     _write_json(paths["json"], {k: v for k, v in result.items() if k != "series"})
     ex = result.get("excess")
-    if ex is not None:
-        paths["h5"] = out / f"{prefix}.h5"
-        tmp = paths["h5"].with_name(f"{prefix}.h5.tmp")
-        with h5py.File(tmp, "w") as f:
+    if ex is None and not series:
+        return paths
+    paths["h5"] = out / f"{prefix}.h5"
+    tmp = paths["h5"].with_name(f"{prefix}.h5.tmp")
+    with h5py.File(tmp, "w") as f:
+        if ex is not None:
             g = f.create_group("histogram")
             g.create_dataset("bin_centres_m", data=np.asarray(ex["bin_centres_m"]))
             g.create_dataset("concentration", data=np.asarray(ex["concentration"]))
@@ -396,21 +402,22 @@ def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
                 g.attrs[k] = ex[k]
             g.attrs["excess_ratio_ci"] = np.asarray(ex["excess_ratio_ci"], dtype=float)
             g.attrs["peak_distance_ci_m"] = np.asarray(ex["peak_distance_ci_m"], dtype=float)
-            f.attrs["runs_finished"] = result.get("finished", len(result["members"]))
-            f.attrs["window_s"] = np.asarray(result["window_s"])
-            f.attrs["summary"] = json.dumps({k: v for k, v in result.items() if k != "series"},
-                                            default=float)
-            for r in series:
-                g = f.create_group(f"series/run_{r['index']:03d}")
-                g.attrs["seed"] = r["seed"]
-                for k, v in r.items():
-                    if k not in ("index", "seed"):
-                        g.create_dataset(k, data=np.asarray(v, dtype=float))
-        os.replace(tmp, paths["h5"])
-        from .plots import plot_ensemble, plot_ensemble_series
+        f.attrs["runs_finished"] = result.get("finished", len(result["members"]))
+        f.attrs["window_s"] = np.asarray(result["window_s"])
+        f.attrs["summary"] = json.dumps({k: v for k, v in result.items() if k != "series"},
+                                        default=float)
+        for r in series:
+            g = f.create_group(f"series/run_{r['index']:03d}")
+            g.attrs["seed"] = r["seed"]
+            for k, v in r.items():
+                if k not in ("index", "seed"):
+                    g.create_dataset(k, data=np.asarray(v, dtype=float))
+    os.replace(tmp, paths["h5"])
+    from .plots import plot_ensemble, plot_ensemble_series
+    if ex is not None:
         paths["png"] = plot_ensemble(result, out / f"{prefix}.png")
-        if series:
-            paths["series_png"] = plot_ensemble_series(result, out / f"{prefix}_series.png")
+    if series:
+        paths["series_png"] = plot_ensemble_series(result, out / f"{prefix}_series.png")
     return paths
 
 

@@ -1003,13 +1003,15 @@ def plot_ensemble_series(result: dict, path) -> Path:
             ax.plot(t, c, lw=0.8, color=f"C{k % 10}", alpha=0.6)
             runs.append((t, c))
         n = min(len(t) for t, _ in runs)
-        if n:
+        same = all(np.allclose(t[:n], runs[0][0][:n], rtol=1e-9, atol=1e-12) for t, _ in runs)
+        if n and same:                 # the mean only where the runs share their frame times
             ax.plot(runs[0][0][:n], np.nanmean([c[:n] for _, c in runs], axis=0), lw=2.2,
                     color="k", label=f"mean of {len(runs)} runs")
         ax.axvspan(lo, hi, color="0.9", zorder=0)
         ax.set_xlabel("t [ms]")
         ax.set_ylabel(f"cell-free layer by {label} [µm]")
-        ax.legend(fontsize=8)
+        if n and same:
+            ax.legend(fontsize=8)
     for k, r in enumerate(series):
         t = np.asarray(r["t"]) * 1e3
         py = np.asarray(r["platelet_y"]) * 1e6
@@ -1022,7 +1024,12 @@ def plot_ensemble_series(result: dict, path) -> Path:
     axs[2].axvspan(lo, hi, color="0.9", zorder=0)
     axs[2].set_xlabel("t [ms]")
     axs[2].set_ylabel("platelet lateral position y [µm]")
-    axs[2].legend(fontsize=7, loc="upper right")
+    if any(np.asarray(r["platelet_y"]).ndim == 2 and np.asarray(r["platelet_y"]).shape[1]
+           for r in series):
+        axs[2].legend(fontsize=7, loc="upper right")
+    else:
+        axs[2].text(0.5, 0.5, "no platelets", ha="center", va="center",
+                    transform=axs[2].transAxes)
     fig.tight_layout()
 
     def save(tmp):

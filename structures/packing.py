@@ -147,6 +147,8 @@ def lattices(n: int, extent, gap: float, Lx: float, height: float) -> list:
     for nc in range(1, int(Lx // (ex + gap)) + 1):
         for nr in range(-(-n // nc), int(height // (ey + gap)) + 1):
             sx, sy = Lx / nc, height / nr
+            if sy < (ey + gap) * (1 + 1e-9) or sx < (ex + gap) * (1 + 1e-9):
+                continue                 # no slack: round-off could refuse even the rest angle
             found.append((-min((sx - ex - gap) / ex, (sy - ey - gap) / ey), nc, nr))
     return [(nc, nr) for _, nc, nr in sorted(found)]
 
@@ -175,7 +177,10 @@ def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, wal
         for row in range(nr):
             dx = (Ph[:, 0] - (0.5 + 0.5 * (row % 2)) * sx) % Lx
             col = np.floor(dx / sx + 0.5).astype(int) % nc   # nearest slot centre in the row
-            near = ((np.abs(Ph[:, 1] - y0 - (row + 0.5) * sy) <= 0.5 * sy + gap)
+            dy = Ph[:, 1] - y0 - (row + 0.5) * sy
+            if not walls:                                      # y periodic: nearest image
+                dy = (dy + 0.5 * width) % width - 0.5 * width
+            near = ((np.abs(dy) <= 0.5 * sy + gap)
                     & (np.abs((dx - col * sx + 0.5 * Lx) % Lx - 0.5 * Lx) <= 0.5 * sx + gap))
             free[row, col[near]] = False
             # a marker near a slot edge blocks the neighbour too
@@ -231,7 +236,7 @@ def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, wal
                 P = Q + (cx, cy)
                 if hand is not None and (
                         np.isfinite(hand.query(wrapped(P), k=1, distance_upper_bound=gap)[0]).any()
-                        or any(_contains(c0, p0, r0, cx % Lx, cy, P,
+                        or any(_contains(c0, p0, r0, cx, cy, P,
                                          float(np.max(np.hypot(*Q.T))), Lx,
                                          None if walls else width) for c0, p0, r0 in placed)):
                     continue

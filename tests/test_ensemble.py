@@ -112,6 +112,24 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
     assert b["excess"]["excess_ratio"] == pytest.approx(r["excess"]["excess_ratio"], rel=1e-12)
     assert b["cfl_membrane_um"]["mean"] == pytest.approx(r["cfl_membrane_um"]["mean"], rel=1e-12)
     assert (tmp_path / "bl" / "blood_series.png").stat().st_size > 1000
+    # a shorter run beside a longer one: the window ends at the shorter's end, and no frame of
+    # the longer run after it is pooled (frames at 1e-6 and 2e-6 s of each: 4 frames)
+    ov = en.member_overrides(['time.duration="2e-6 s"'], 8, 1, None)
+    short = en.run_member(str(scene), ov, str(tmp_path / "short"), 0)
+    p = en.pool_runs([files[0], short["h5"]], output=tmp_path / "bl2")
+    assert p["window_s"] == pytest.approx([1e-6, 2e-6], rel=1e-9)
+    assert p["frames_used"] == 4
+    units = []
+    for f in (files[0], short["h5"]):
+        s = blood_series(f)
+        use = (s["t"] >= 1e-6 - 1e-12) & (s["t"] <= 2e-6 * (1 + 1e-9))
+        units += [s["platelet_y"][use, k] for k in range(3)]
+    ref = near_wall_excess(units, 0.0, 20e-6, 25, n_boot=2000, seed=0)
+    assert p["excess"]["excess_ratio"] == pytest.approx(ref["excess_ratio"], rel=1e-12)
+    # the layer of the first frame is the first frame's layer, both walls, each run
+    s0 = blood_series(files[0])
+    assert p["members"][0]["cfl_membrane_start_um"] == pytest.approx(
+        [s0["cfl_membrane_bottom"][0] * 1e6, s0["cfl_membrane_top"][0] * 1e6], rel=1e-12)
 
 
 def test_a_failed_run_is_reported_and_the_others_are_kept(scene, tmp_path):
@@ -165,6 +183,27 @@ def test_bad_arguments_are_refused_before_any_work(scene, tmp_path, monkeypatch)
         en.run_ensemble(scene, 2, scheduler="tcp://127.0.0.1:9", output=tmp_path / "z",
                         progress=False, log=lambda *a: None)
     assert not (tmp_path / "x").exists()
+
+
+def test_blood_without_platelets_still_writes_the_layer_and_its_series(tmp_path):
+    """Red cells and no platelets: no histogram, but blood.h5 holds the series and
+    blood_series.png is drawn; the layer is the file's own."""
+    p = tmp_path / "rbc.toml"
+    p.write_text(SCENE.replace("platelets = 3", "platelets = 0"))
+    m = en.run_member(str(p), en.member_overrides([], 5, 1, None), str(tmp_path / "r"), 0)
+    r = en.pool_runs([m["h5"]], output=tmp_path / "o")
+    assert r["excess"] is None and r["platelets_pooled"] == 0
+    s = blood_series(m["h5"])
+    use = s["t"] >= 2e-6 - 1e-12
+    assert r["cfl_membrane_um"]["mean"] == pytest.approx(
+        np.mean([np.nanmean(s["cfl_membrane_bottom"][use]),
+                 np.nanmean(s["cfl_membrane_top"][use])]) * 1e6, rel=1e-12)
+    with h5py.File(tmp_path / "o" / "blood.h5") as f:
+        assert "histogram" not in f
+        np.testing.assert_array_equal(f["series/run_000/cfl_centres_bottom"][...],
+                                      s["cfl_centres_bottom"])
+    assert (tmp_path / "o" / "blood_series.png").stat().st_size > 1000
+    assert not (tmp_path / "o" / "blood.png").exists()
 
 
 def test_blood_refuses_what_is_not_a_run_with_cells(tmp_path, capsys):

@@ -93,16 +93,41 @@ def test_structured_packing_reaches_a_hematocrit_the_random_one_jams_at():
     X = sim.structures.X
     assert X[:, 1].min() >= 0.25e-6 * (1 - 1e-12) and X[:, 1].max() <= 20e-6 - 0.25e-6 * (1 - 1e-12)
     assert _min_distance_between_cells(sim, 50e-6) >= 0.25e-6 * (1 - 1e-12)
-    angles = [abs(c.angle_deg) for c in sim.scene.cells]
-    assert max(angles) <= 30.0 and np.ptp(angles) > 1.0      # jittered, within the limit
+    angles = np.array([c.angle_deg for c in sim.scene.cells])
+    assert np.abs(angles).max() <= 30.0                      # within the limit
+    assert (angles > 1).sum() >= 5 and (angles < -1).sum() >= 5   # turned both ways (tight slots)
     yp = np.sort([c.center[1] for c in sim.scene.cells if c.kind == "platelet"])
     from structures.packing import lattices
     from structures.shapes import rest_shape
     ext = np.ptp(rest_shape("rbc", 0.5 * H, None), axis=0)
     nc, nr = lattices(len(kinds), ext, 0.25e-6, 50e-6, 19.5e-6)[0]
-    band = 19.5e-6 / 4
-    for k, y in enumerate(yp):
-        assert 0.25e-6 + k * band - 19.5e-6 / nr <= y <= 0.25e-6 + (k + 1) * band + 19.5e-6 / nr
+    sy = 19.5e-6 / nr
+    for k, y in enumerate(yp):      # platelet k in a row of band k: rows floor(k nr / 4) ..
+        lo, hi = (k * nr) // 4, -(-((k + 1) * nr) // 4) - 1     # .. ceil((k + 1) nr / 4) - 1
+        assert 0.25e-6 + lo * sy <= y <= 0.25e-6 + (hi + 1) * sy
+
+
+def test_structured_packing_in_a_periodic_box_keeps_the_gap_across_both_seams():
+    """No walls: the lattice fills the whole height; a hand-listed cell across the x and the y
+    seam blocks the slots it reaches there; every marker pair of two cells >= the gap with the
+    nearest image in x and in y."""
+    raw = scene_dict("periodic", name="pp", seed=4,
+                     domain={"length": "40 um", "width": "20 um", "h": f"{H!r} m"},
+                     time={"dt": "1e-8 s", "duration": "1e-7 s"},
+                     cells=[{"kind": "rbc", "center": ["39 um", "19.5 um"], "angle_deg": 20}],
+                     packing={"hematocrit": 0.25, "platelets": 2, "gap": "0.5 um",
+                              "arrangement": "structured"})
+    sim = ibframe.build(ibframe.load_scene(raw))
+    assert len(sim.scene.cells) == 1 + round(0.25 * 40e-6 * 20e-6 / 14.227e-12) + 2
+    X, off = sim.structures.X, sim.cells.offsets
+    owner = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    dx = X[:, None, 0] - X[None, :, 0]
+    dx -= 40e-6 * np.round(dx / 40e-6)
+    dy = X[:, None, 1] - X[None, :, 1]
+    dy -= 20e-6 * np.round(dy / 20e-6)
+    d = np.hypot(dx, dy)
+    d[owner[:, None] == owner[None, :]] = np.inf
+    assert d.min() >= 0.5e-6 * (1 - 1e-12)
 
 
 def test_structured_packing_goes_around_hand_listed_cells_and_keeps_its_seed():
