@@ -939,6 +939,16 @@ def cmd_plot(args) -> int:
 # --------------------------------------------------------------------------------------------
 # an ensemble's pooled platelet histogram (ibframe ensemble)
 
+def _save_png(fig, path: Path) -> Path:
+    """Lay out ``fig``, write it to ``path`` as PNG (atomically), close it."""
+    plt = pyplot()
+    fig.tight_layout()
+    try:
+        return _save_atomic(path, lambda tmp: fig.savefig(tmp, format="png"))
+    finally:
+        plt.close(fig)
+
+
 def plot_ensemble(result: dict, path) -> Path:
     """The pooled, folded platelet concentration of an ensemble (Crowl & Fogelson 2010, Fig. 9):
     concentration over the centre's (1: the channel's central third) against the distance from
@@ -973,14 +983,7 @@ def plot_ensemble(result: dict, path) -> Path:
     bx.set_xticks([0, 1], ["membranes", "centres"])
     bx.set_xlim(-0.6, 1.6)
     bx.set_ylabel("cell-free layer [µm] (each run, each wall)")
-    fig.tight_layout()
-
-    def save(tmp):
-        fig.savefig(tmp, format="png")
-    try:
-        return _save_atomic(path, save)
-    finally:
-        plt.close(fig)
+    return _save_png(fig, path)
 
 
 def plot_ensemble_series(result: dict, path) -> Path:
@@ -1030,11 +1033,4 @@ def plot_ensemble_series(result: dict, path) -> Path:
     else:
         axs[2].text(0.5, 0.5, "no platelets", ha="center", va="center",
                     transform=axs[2].transAxes)
-    fig.tight_layout()
-
-    def save(tmp):
-        fig.savefig(tmp, format="png")
-    try:
-        return _save_atomic(path, save)
-    finally:
-        plt.close(fig)
+    return _save_png(fig, path)
