@@ -22,6 +22,17 @@ concentration outside that central third over the centre's, and the peak's dista
 wall is its bin's centre. Confidence intervals by bootstrap over *units* (one unit: one
 platelet's samples in one run): samples of one platelet over time are correlated, so resampling
 single samples would understate the spread.
+
+**The excess of no excess** (:func:`excess_null`): the peak-over-centre ratio is the largest of
+many noisy bins over a noisy mean, so it exceeds 1 even for platelets spread uniformly: with 48
+platelets, one sample each, in 25 bins of 1 um, its median is about 2.4 and its 95th
+percentile about 4 (measured by this function). A measured excess means something only against
+that null, and against the same statistic in the first frame of the same runs.
+
+**Near-wall enrichment** (:func:`near_wall_enrichment`): a statistic with little of that bias,
+the fraction of the platelets' samples within ``within`` of a wall over the fraction a uniform
+spread over the accessible distances [d_min, W/2] would put there, (within - d_min) /
+(W/2 - d_min); 1 is no enrichment. Intervals by the same bootstrap over units.
 """
 from __future__ import annotations
 
@@ -267,3 +278,49 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
         out["wall_shear_rate_top"] = np.concatenate([tp, np.full(len(X) - len(tp), np.nan)])
     out.update(t=t, width_m=W, length_m=L)
     return out
+
+
+def excess_null(n_units: int, half_width: float, bins: int = 25, d_min: float = 0.0,
+                n_mc: int = 2000, confidence: float = 0.95, seed: "int | None" = 0) -> dict:
+    """The near-wall excess (:func:`near_wall_excess`'s ratio) of ``n_units`` platelets with one
+    sample each drawn uniformly over the wall distances [d_min, half_width] [m], ``n_mc`` times.
+    Returns {"median", "upper" (the ``confidence`` quantile), "n_units", "bins", "n_mc"}: what
+    the statistic gives when there is no excess. Time-averaged units scatter less, so for them
+    this null is an upper bound."""
+    rng = np.random.default_rng(seed)
+    vals = []
+    for _ in range(n_mc):
+        d = rng.uniform(d_min, half_width, n_units)
+        vals.append(_excess([d], half_width, bins)[0])
+    vals = np.asarray(vals)
+    vals = vals[np.isfinite(vals)]
+    return {"median": float(np.median(vals)) if len(vals) else None,
+            "upper": float(np.quantile(vals, confidence)) if len(vals) else None,
+            "n_units": int(n_units), "bins": int(bins), "n_mc": int(n_mc),
+            "confidence": confidence}
+
+
+def near_wall_enrichment(units: list, y_bottom: float, y_top: float, within: float = 5e-6,
+                         d_min: float = 0.0, n_boot: int = 2000, confidence: float = 0.95,
+                         seed: "int | None" = 0) -> dict:
+    """The platelets' near-wall enrichment (module docstring): units as in
+    :func:`near_wall_excess` (each one platelet's centroid y samples [m], weighted to count
+    once); ``within`` [m] the near-wall band; ``d_min`` [m] the smallest wall distance a
+    centroid can have (a platelet's radius). Returns {"ratio", "ratio_ci" [lo, hi],
+    "fraction" (of the samples within the band), "uniform_fraction", "within_m", "d_min_m",
+    "units"}."""
+    if not units:
+        raise ValueError("near_wall_enrichment needs at least one platelet's samples")
+    half = (y_top - y_bottom) / 2
+    if not 0 <= d_min < within <= half:
+        raise ValueError(f"need 0 <= d_min ({d_min!r}) < within ({within!r}) <= W/2 ({half!r})")
+    uniform = (within - d_min) / (half - d_min)
+    near = np.array([np.mean(wall_distance(np.atleast_1d(u), y_bottom, y_top) <= within)
+                     for u in units])
+    frac = float(near.mean())
+    rng = np.random.default_rng(seed)
+    boot = np.array([near[rng.integers(0, len(near), len(near))].mean() for _ in range(n_boot)])
+    q = [(1 - confidence) / 2, (1 + confidence) / 2]
+    return {"ratio": frac / uniform, "ratio_ci": (np.quantile(boot, q) / uniform).tolist(),
+            "fraction": frac, "uniform_fraction": uniform, "within_m": within,
+            "d_min_m": d_min, "units": len(units), "confidence": confidence}

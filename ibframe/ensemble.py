@@ -40,6 +40,8 @@ from .errors import IbframeError, SceneError
 
 #: wall seconds between a run's checkpoints unless its scene sets checkpoint.wall_interval
 DEFAULT_CHECKPOINT_S = 120.0
+#: the near-wall band of the enrichment statistic [m] (:func:`ibframe.blood.near_wall_enrichment`)
+ENRICHMENT_WITHIN = 5e-6
 #: seconds the command waits for an existing scheduler to answer
 CONNECT_TIMEOUT_S = 10.0
 
@@ -271,14 +273,20 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     "excess" (near_wall_excess of all platelets pooled: each platelet of each run one unit), and
     "cfl_membrane_um" / "cfl_centres_um" / "wall_shear_rate_1_s" ({"mean", "sem", "values"}
     over runs and both walls; "cfl_membrane_start_um" / "cfl_centres_start_um" the same for
-    the first frame, the layer the placement began with; the wall shear rate as the seed measures it, the time average of
+    the first frame, the layer the placement began with; "excess_null" (:func:`ibframe.blood.
+    excess_null` for as many platelets: the excess of a uniform spread), "excess_start" (the
+    pooled excess of the first frames), "enrichment" / "enrichment_start"
+    (:func:`ibframe.blood.near_wall_enrichment` within :data:`ENRICHMENT_WITHIN` of a wall,
+    over the window and in the first frames); the wall shear rate as the seed measures it, the time average of
     the velocity gradient at the wall, :func:`ibframe.blood.wall_shear_rates`), "series" (one
     dict per run: "index", "seed", and every frame's "t" [s], "cfl_membrane_bottom/top",
     "cfl_centres_bottom/top" [m], "platelet_y" (frames, platelets) [m]; arrays, kept out of the
     JSON by :func:`write_aggregate`) and "width_m"} or, with no finished run, the same keys
     empty."""
-    from .blood import blood_series, near_wall_excess
+    from .blood import blood_series, excess_null, near_wall_enrichment, near_wall_excess
     t_end = scene.time.duration if t_end is None else float(t_end)
+    r_p = _platelet_radius(scene)
+    starts = []
     t_from = t_end / 2 if average_from is None else float(average_from)
     units, rows, frames_used, series = [], [], 0, []
     W = None
@@ -295,6 +303,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         row["platelets"] = int(py.shape[1])
         mine = [py[:, k] for k in range(py.shape[1]) if np.isfinite(py[:, k]).all() and len(py)]
         units += mine
+        p0 = s["platelet_y"][:1]
+        starts += [p0[:, k] for k in range(p0.shape[1]) if np.isfinite(p0[:, k]).all()]
         for d in ("membrane", "centres"):
             row[f"cfl_{d}_um"] = [float(np.nanmean(s[f"cfl_{d}_{w}"][use]) * 1e6)
                                   if use.any() else None for w in ("bottom", "top")]
@@ -308,14 +318,26 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
                                       for w in ("bottom", "top")]
         row["excess_ratio"] = (near_wall_excess(mine, 0.0, W, bins, n_boot=200, seed=seed)
                                ["excess_ratio"] if mine else None)
+        row["enrichment_ratio"] = (near_wall_enrichment(mine, 0.0, W, ENRICHMENT_WITHIN, r_p,
+                                                        n_boot=10, seed=seed)["ratio"]
+                                   if mine else None)
         rows.append(row)
     out = {"members": rows, "window_s": [t_from, t_end],
            "platelets_pooled": len(units), "frames_used": frames_used, "excess": None,
            "series": series, "width_m": W}
+    out.update(excess_start=None, excess_null=None, enrichment=None, enrichment_start=None)
     if units:
         ex = near_wall_excess(units, 0.0, W, bins, n_boot=n_boot, seed=seed)
         out["excess"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                          for k, v in ex.items()}
+        # what the statistic gives with no excess, and what the runs started with
+        out["excess_null"] = excess_null(len(units), W / 2, bins, r_p, seed=seed)
+        out["excess_start"] = near_wall_excess(starts, 0.0, W, bins, n_boot=n_boot,
+                                               seed=seed)["excess_ratio"]
+        out["enrichment"] = near_wall_enrichment(units, 0.0, W, ENRICHMENT_WITHIN, r_p,
+                                                 n_boot=n_boot, seed=seed)
+        out["enrichment_start"] = near_wall_enrichment(starts, 0.0, W, ENRICHMENT_WITHIN,
+                                                       r_p, n_boot=n_boot, seed=seed)
     for key in ("cfl_membrane_um", "cfl_centres_um", "cfl_membrane_start_um",
                 "cfl_centres_start_um", "wall_shear_rate_1_s"):
         vals = [v for r in rows for v in r[key] if v is not None and math.isfinite(v)]
@@ -324,6 +346,14 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
                                if len(vals) > 1 else None, "values": len(vals)}
                               if vals else None)
     return out
+
+
+def _platelet_radius(scene) -> float:
+    """The platelets' radius [m]: of the first listed platelet, else the packing's."""
+    for c in scene.cells:
+        if c.kind == "platelet" and c.diameter is not None:
+            return 0.5 * float(c.diameter)
+    return 0.5 * float(scene.packing.platelet_diameter)
 
 
 def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> dict:
@@ -435,6 +465,18 @@ def summary_lines(result: dict) -> list:
         lines.append(f"ibframe: near-wall excess {ex['excess_ratio']:.3g} x the centre "
                      f"(95 % CI {fmt(lo)}-{fmt(hi)}), peak {ex['peak_distance_m'] * 1e6:.3g} um "
                      f"from the wall (CI {fmt(plo and plo * 1e6)}-{fmt(phi and phi * 1e6)} um)")
+    nu = result.get("excess_null")
+    if ex is not None and nu is not None:
+        lines.append(f"ibframe: against: {nu['median']:.3g} (median; {100 * nu['confidence']:.0f} "
+                     f"% below {nu['upper']:.3g}) for {nu['n_units']} platelets spread uniformly, "
+                     f"{result['excess_start']:.3g} in the first frames")
+    en = result.get("enrichment")
+    if en is not None:
+        lo, hi = en["ratio_ci"]
+        e0 = result.get("enrichment_start")
+        start = f"; {e0['ratio']:.3g} in the first frames" if e0 is not None else ""
+        lines.append(f"ibframe: near-wall enrichment (within {en['within_m'] * 1e6:.3g} um of a "
+                     f"wall, over uniform): {en['ratio']:.3g} (95 % CI {lo:.3g}-{hi:.3g}){start}")
     for d, by in (("membrane", "outermost membranes"), ("centres", "cell centres")):
         c = result.get(f"cfl_{d}_um")
         if c is not None:

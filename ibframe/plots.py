@@ -967,6 +967,12 @@ def plot_ensemble(result: dict, path) -> Path:
                     label=f"{100 * ex['confidence']:.0f} % bootstrap band")
     ax.plot(d, c, "o-", color="C0", ms=3, label=f"{ex['units']} platelets pooled")
     ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+    nu = result.get("excess_null")
+    if nu is not None and nu.get("median") is not None:
+        ax.axhline(nu["median"], color="C3", lw=0.8, ls=":",
+                   label=f"excess of {nu['n_units']} uniform platelets: median {nu['median']:.2g}")
+        ax.axhline(nu["upper"], color="C3", lw=0.8, ls="-.",
+                   label=f"... {100 * nu['confidence']:.0f} % of them below {nu['upper']:.2g}")
     ax.set_xlabel("distance from the nearer wall [µm]")
     ax.set_ylabel("concentration / centre concentration")
     lo, hi = ex["excess_ratio_ci"]

@@ -3,8 +3,8 @@ against samples drawn from a known platelet distribution."""
 import numpy as np
 import pytest
 
-from ibframe.blood import (cell_centroids, cell_free_layer, folded_concentration,
-                           near_wall_excess, wall_distance)
+from ibframe.blood import (cell_centroids, cell_free_layer, excess_null, folded_concentration,
+                           near_wall_enrichment, near_wall_excess, wall_distance)
 
 W, LX = 50e-6, 40e-6
 
@@ -98,6 +98,34 @@ def test_uniform_platelets_show_no_excess():
     assert np.allclose(r["concentration"], 1.0, atol=0.1)
     lo, hi = r["excess_ratio_ci"]
     assert lo <= 1.0 + 0.05 and r["excess_ratio"] < 1.15 and hi < 1.25
+
+
+def test_the_excess_of_few_uniform_platelets_is_well_above_one():
+    """The peak-over-centre ratio is biased upward by noise: for 48 uniform platelets in 25
+    bins its median is 2.0-2.8 (the docstring's 'about 2.4'), for 2000 it is below 1.3, and
+    the null's upper quantile lies above its median."""
+    few = excess_null(48, W / 2, 25, 1.19e-6, n_mc=1000, seed=3)
+    many = excess_null(2000, W / 2, 25, 1.19e-6, n_mc=200, seed=3)
+    assert 2.0 <= few["median"] <= 2.8 and few["upper"] > few["median"] + 0.5
+    assert 1.0 < many["median"] < 1.3 and many["n_units"] == 2000
+
+
+def test_near_wall_enrichment_counts_the_band_against_a_uniform_spread():
+    """10 platelets at 1 um from a wall and 30 at 20 um: a quarter of them within 5 um, where
+    a uniform spread over [0, W/2] puts a fifth: enrichment 1.25 exactly, inside its interval;
+    with d_min = 1 um the uniform fraction is 4/24; uniform samples give 1 to 3 %."""
+    units = [np.array([1e-6])] * 5 + [np.array([W - 1e-6])] * 5 + [np.array([20e-6])] * 30
+    r = near_wall_enrichment(units, 0.0, W, 5e-6, 0.0, n_boot=500, seed=1)
+    assert r["fraction"] == pytest.approx(0.25) and r["ratio"] == pytest.approx(1.25)
+    assert r["ratio_ci"][0] < 1.25 < r["ratio_ci"][1]
+    r1 = near_wall_enrichment(units, 0.0, W, 5e-6, 1e-6, n_boot=10)
+    assert r1["uniform_fraction"] == pytest.approx(4 / 24)
+    rng = np.random.default_rng(4)
+    u = near_wall_enrichment([rng.uniform(0, W, 20) for _ in range(2000)], 0.0, W, 5e-6,
+                             n_boot=10)
+    assert u["ratio"] == pytest.approx(1.0, abs=0.03)
+    with pytest.raises(ValueError, match="d_min"):
+        near_wall_enrichment(units, 0.0, W, 5e-6, 6e-6)
 
 
 def test_a_known_near_wall_peak_is_found_with_its_height_and_place():

@@ -84,6 +84,10 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
     ref = near_wall_excess(units, 0.0, 20e-6, 25, n_boot=2000, seed=0)
     assert r["excess"]["excess_ratio"] == pytest.approx(ref["excess_ratio"], rel=1e-12)
     assert r["excess"]["excess_ratio_ci"] == pytest.approx(ref["excess_ratio_ci"], rel=1e-12)
+    from ibframe.blood import near_wall_enrichment      # platelets of 2 um: d_min 1 um
+    enr = near_wall_enrichment(units, 0.0, 20e-6, en.ENRICHMENT_WITHIN, 1e-6, seed=0)
+    assert r["enrichment"]["ratio"] == pytest.approx(enr["ratio"], rel=1e-12)
+    assert r["excess_null"]["n_units"] == 9
     with h5py.File(out / "ensemble.h5") as f:
         assert f["histogram"].attrs["units"] == 9
         np.testing.assert_allclose(f["histogram/concentration"][...], ref["concentration"])
