@@ -228,8 +228,8 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
     "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
     import json
 
-    import h5py
-    with h5py.File(path, "r") as f:
+    from .io import open_for_reading
+    with open_for_reading(path) as f:       # a run still being written too
         if "markers" not in f:
             raise ValueError(f"{str(path)!r} has no cells (no /markers group)")
         dom = json.loads(f.attrs["scene"])["domain"]

@@ -363,8 +363,7 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> 
     Written as ``blood.json``, ``blood.h5``, ``blood.png``, ``blood_series.png`` in ``output``
     (default: the first file's folder). Raises IbframeError, naming the file, for a file that is
     missing, not a run's output, or without red cells and walls."""
-    import h5py
-
+    from .io import open_for_reading
     from .scene import load_scene
     if not paths:
         raise IbframeError("ibframe blood: give at least one run's HDF5 file")
@@ -374,7 +373,7 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> 
         if not p.is_file():
             raise IbframeError(f"{str(p)!r}: no such file")
         try:
-            with h5py.File(p, "r") as f:
+            with open_for_reading(p) as f:          # a run still being written too
                 raw = json.loads(f.attrs["scene"])
                 t = f["frames/time"][...]
                 has_cells = "markers" in f

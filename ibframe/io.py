@@ -136,6 +136,19 @@ def superblock_checksum_ok(path) -> bool:
     return int.from_bytes(data[n - 4:n], "little") == _lookup3(data[:n - 4])
 
 
+def open_for_reading(path):
+    """An h5py.File of a run's output, read-only: plainly when no run is writing it (so that
+    HDF5 checks it is whole: a truncated copy is refused), in SWMR mode when a run is writing
+    it (or was killed while it did)."""
+    import h5py
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        if "truncated" in str(exc):
+            raise
+        return h5py.File(path, "r", swmr=True)
+
+
 def clear_swmr_mark(path) -> bool:
     """Clear the "file open for writing" flags that a SWMR writer killed before it closed the
     file leaves in the superblock (what HDF5's ``h5clear -s`` does: the consistency-flags byte

@@ -205,16 +205,9 @@ def _reason(exc: BaseException) -> str:
 
 
 def _h5open(path: Path):
-    """Open for reading: plainly when no run is writing the file (so that HDF5 checks it is
-    whole: a truncated copy is refused), in SWMR mode when a run is writing it (or was killed
-    while it did)."""
-    import h5py
-    try:
-        return h5py.File(path, "r")
-    except OSError as exc:
-        if "truncated" in str(exc):
-            raise
-        return h5py.File(path, "r", swmr=True)
+    """Open for reading, also while a run writes the file (:func:`ibframe.io.open_for_reading`)."""
+    from .io import open_for_reading
+    return open_for_reading(path)
 
 
 def open_run(h5_path):

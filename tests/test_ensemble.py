@@ -210,6 +210,33 @@ def test_blood_without_platelets_still_writes_the_layer_and_its_series(tmp_path)
     assert not (tmp_path / "o" / "blood.png").exists()
 
 
+def test_blood_reads_a_run_while_it_is_being_written(scene, tmp_path):
+    """A callback of the run itself pools the run's file mid-run (the file open for writing,
+    read in SWMR mode): the window ends at the last frame written then, and the layer equals
+    the finished file's over the same frames."""
+    import ibframe
+    from ibframe.simulation import TimeInterval
+    sim = ibframe.build(ibframe.load_scene(scene))
+    seen = []
+
+    def look(s):
+        if s.solver.t > 2.5e-6 and not seen:
+            seen.append(en.pool_runs([str(tmp_path / "o" / "tiny_blood.h5")],
+                                     output=tmp_path / "mid"))
+    sim.add_callback(look, TimeInterval(1e-6), "look")
+    sim.run(progress=False, directory=tmp_path / "o")
+    mid = seen[0]
+    assert mid["window_s"][1] == pytest.approx(3e-6, rel=1e-6)      # frames 0..3 written
+    done = en.pool_runs([str(tmp_path / "o" / "tiny_blood.h5")], average_from=1.5e-6,
+                        output=tmp_path / "end")
+    s = blood_series(tmp_path / "o" / "tiny_blood.h5")
+    use = (s["t"] >= 1.5e-6 - 1e-12) & (s["t"] <= 3e-6 * (1 + 1e-9))
+    assert mid["cfl_membrane_um"]["mean"] == pytest.approx(
+        np.mean([np.nanmean(s["cfl_membrane_bottom"][use]),
+                 np.nanmean(s["cfl_membrane_top"][use])]) * 1e6, rel=1e-12)
+    assert done["window_s"][1] == pytest.approx(4e-6, rel=1e-6)
+
+
 def test_blood_refuses_what_is_not_a_run_with_cells(tmp_path, capsys):
     """ibframe blood: a missing file, a file that is not HDF5, and a run without cells each get
     one line naming the file."""
