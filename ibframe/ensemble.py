@@ -218,6 +218,15 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
             from tqdm import tqdm
             bar = tqdm(total=n_each * runs, unit="step", desc=f"{base.name} x{runs}",
                        dynamic_ncols=True, mininterval=0.5)
+        # SIGTERM (a batch system's stop; background jobs also ignore Ctrl-C's SIGINT) ends
+        # the ensemble as Ctrl-C does: runs keep their checkpoints, the same command resumes
+        import signal
+        import threading
+        old_term = None
+        if threading.current_thread() is threading.main_thread():
+            def _term(signum, frame):
+                raise KeyboardInterrupt
+            old_term = signal.signal(signal.SIGTERM, _term)
         futures = {client.submit(run_member, str(scene_path), ov, str(d), i, solver,
                                  key=f"{base.name}-run{i:03d}-seed{s}", pure=False): (i, s, d)
                    for i, s, ov, d in todo}
@@ -245,6 +254,8 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
                                f"keep their checkpoints in {out}/run_*; rerun the same command to "
                                "resume them") from None
         finally:
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
             if bar is not None:
                 bar.close()
             client.close()

@@ -170,6 +170,36 @@ def test_an_unfinished_run_resumes_from_its_checkpoint_bit_for_bit(scene, tmp_pa
         assert np.array_equal(a["markers/X"][...], b["markers/X"][...])
 
 
+def test_sigterm_stops_the_ensemble_as_ctrl_c_does_and_the_command_resumes(scene, tmp_path):
+    """SIGTERM to the command (how a batch system, or a shell's background job, is stopped):
+    exit code 130 with the resume hint, run 0 keeps the checkpoints it wrote; the same command
+    then resumes run 0 from its newest checkpoint and finishes both runs."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "ens"
+    cmd = [sys.executable, "-m", "ibframe.cli", "ensemble", str(scene), "--runs", "2",
+           "--workers", "1", "--output", str(out), "--no-progress", "--checkpoint-every", "1 s",
+           "--set", 'time.duration="4e-3 s"', "--set", 'output.interval="5e-4 s"']
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not list((out / "run_000").glob("*.ckpt.h5")) and time.time() - t0 < 120:
+        time.sleep(0.2)
+    assert list((out / "run_000").glob("*.ckpt.h5")), "no checkpoint within 120 s"
+    os.kill(p.pid, signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "rerun the same command to resume them" in err
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    agg = json.loads((out / "ensemble.json").read_text())
+    assert agg["finished"] == 2
+    m0 = next(m for m in agg["members"] if m["index"] == 0)
+    assert m0["resumed_from"] is not None and m0["t"] == pytest.approx(4e-3, rel=1e-6)
+
+
 def test_bad_arguments_are_refused_before_any_work(scene, tmp_path, monkeypatch):
     nopack = tmp_path / "nopack.toml"
     nopack.write_text(SCENE.split("[packing]")[0] + SCENE.split('preset = "reduced"')[1])
