@@ -1012,7 +1012,9 @@ def plot_ensemble_series(result: dict, path) -> Path:
         ax.axvspan(lo, hi, color="0.9", zorder=0)
         ax.set_xlabel("t [ms]")
         ax.set_ylabel(f"cell-free layer by {label} [µm]")
-        if n and same:
+        if not any(np.isfinite(c).any() for _, c in runs):
+            ax.text(0.5, 0.5, "no red cells", ha="center", va="center", transform=ax.transAxes)
+        elif n and same:
             ax.legend(fontsize=8)
     for k, r in enumerate(series):
         t = np.asarray(r["t"]) * 1e3
