@@ -92,9 +92,23 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
             return None
         return cKDTree(wrapped(np.concatenate([p for _, p, _ in placed])), boxsize=box)
 
+    def clashes(T, P, cx, cy, r_out) -> bool:
+        """Whether a new cell (markers P, centre (cx, cy), radius r_out) comes within the gap
+        of the markers in tree T, or holds or sits in a placed cell's centre."""
+        if T is None:
+            return False
+        # every 8th marker first: most tries are rejected, and the rejection is the same (the
+        # full test only runs when the sample passes)
+        Q = wrapped(P)
+        if (np.isfinite(T.query(Q[::8], k=1, distance_upper_bound=gap)[0]).any()
+                or np.isfinite(T.query(Q, k=1, distance_upper_bound=gap)[0]).any()):
+            return True
+        Ly_c = None if walls else width
+        return any(_contains(c0, p0, r0, cx, cy, P, r_out, Lx, Ly_c) for c0, p0, r0 in placed)
+
     T = tree()
     if pk.arrangement == "structured":
-        return _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, walls,
+        return _structured(scene, todo, placed, T, clashes, gap, wall_gap, Lx, width, walls,
                            rng)
     out = []
     for n, (kind, diam, R) in enumerate(todo):
@@ -106,16 +120,8 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
             P = place(R, (cx, cy), ang)
             if walls and (P[:, 1].min() < wall_gap or P[:, 1].max() > width - wall_gap):
                 continue
-            if T is not None:
-                # every 8th marker first: most tries are rejected, and the rejection is the
-                # same (the full test only runs when the sample passes)
-                Q = wrapped(P)
-                if (np.isfinite(T.query(Q[::8], k=1, distance_upper_bound=gap)[0]).any()
-                        or np.isfinite(T.query(Q, k=1, distance_upper_bound=gap)[0]).any()):
-                    continue
-                Ly_c = None if walls else width
-                if any(_contains(c0, p0, r0, cx, cy, P, r_out, Lx, Ly_c) for c0, p0, r0 in placed):
-                    continue
+            if clashes(T, P, cx, cy, r_out):
+                continue
             placed.append((np.array([cx, cy]), P, r_out))
             T = tree()
             out.append(_cell_entry(kind, diam, cx, cy, ang, pk.preset))
@@ -153,7 +159,8 @@ def lattices(n: int, extent, gap: float, Lx: float, height: float) -> list:
     return [(nc, nr) for _, nc, nr in sorted(found)]
 
 
-def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, walls, rng) -> list:
+def _structured(scene, todo, placed, hand, clashes, gap, wall_gap, Lx, width, walls,
+                rng) -> list:
     """The seed's structured start (Crowl & Fogelson 2010, section 4.2): the cells of ``todo``
     in the slots of a staggered lattice (odd rows shifted half a slot; :func:`lattices`, the
     first with enough slots free of the hand-listed cells), the
@@ -161,8 +168,8 @@ def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, wal
     the red cells' slots drawn at random among the rest. Each cell is turned by up to
     ``packing.angle_jitter_deg`` (less where the slot is too tight) and moved at random inside
     its slot less gap/2 on every side, so two cells' markers are always at least ``gap`` apart;
-    hand-listed cells are avoided by the marker test of the random packing (a slot they block is
-    swapped for a free one)."""
+    hand-listed cells (``placed``; ``hand`` the tree of their markers, or None) are avoided by the
+    random packing's own test, ``clashes`` (a slot they block is swapped for a free one)."""
     pk = scene.packing
     y0 = wall_gap if walls else 0.0
     height = width - 2.0 * wall_gap if walls else width
@@ -212,10 +219,6 @@ def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, wal
     for i, s in zip(others, rng.choice(cand, size=len(others), replace=False)):
         slot_of[i] = divmod(int(s), nc)
         free.flat[s] = False
-    hand = None
-    if placed:
-        from scipy.spatial import cKDTree
-        hand = cKDTree(wrapped(np.concatenate([p for _, p, _ in placed])), boxsize=box)
     max_ang = math.radians(pk.angle_jitter_deg)
     out = []
     for i, (kind, diam, R) in enumerate(todo):
@@ -234,11 +237,7 @@ def _structured(scene, todo, placed, wrapped, box, gap, wall_gap, Lx, width, wal
                     continue
                 cx, cy = rng.uniform(*xr), rng.uniform(*yr)
                 P = Q + (cx, cy)
-                if hand is not None and (
-                        np.isfinite(hand.query(wrapped(P), k=1, distance_upper_bound=gap)[0]).any()
-                        or any(_contains(c0, p0, r0, cx, cy, P,
-                                         float(np.max(np.hypot(*Q.T))), Lx,
-                                         None if walls else width) for c0, p0, r0 in placed)):
+                if clashes(hand, P, cx, cy, float(np.max(np.hypot(*Q.T)))):
                     continue
                 out.append(_cell_entry(kind, diam, cx % Lx, cy, ang, pk.preset))
                 break
