@@ -216,6 +216,19 @@ def wall_shear_rates(ux: np.ndarray, h: float, u_bottom: float = 0.0, u_top: flo
     return bottom, top
 
 
+def scene_wall_shear_rates(scene, ux_mean: np.ndarray, h: float) -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+    """:func:`wall_shear_rates` [1/s] at the bottom and top walls of a scene's x-averaged
+    profiles ``ux_mean`` (..., ny) [m/s] on its physical rows y = (j + 1/2) h [m], with the
+    scene's wall velocities and, on the FFT solver (walls of tethered IB points), the nodes
+    their spread force reaches skipped (half the delta kernel's support)."""
+    from .delta import DELTA_KERNELS
+    from .flow import drive_of
+    walls = drive_of(scene).walls
+    skip = 0 if scene.solver == "lbm" else DELTA_KERNELS[scene.ib.delta].support // 2
+    return wall_shear_rates(ux_mean, h, walls.bottom_velocity[0], walls.top_velocity[0], skip)
+
+
 def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) -> dict:
     """The cell-free layer and the platelets' lateral positions in every saved frame of a run's
     HDF5 output (``/markers/X``, ``/cells/kind``, ``/cells/offsets``; walls at y = 0 and
@@ -265,15 +278,9 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
     for w in ("bottom", "top"):
         out[f"wall_shear_rate_{w}"] = np.full(len(X), np.nan)
     if ux_mean is not None and len(y_nodes) > 2:
-        from .flow import drive_of
         from .scene import load_scene
-        from .delta import DELTA_KERNELS
-        sc = load_scene(json.loads(scene_json))
-        walls = drive_of(sc).walls
-        # the FFT solver's walls are tethered IB points: skip the nodes their force reaches
-        skip = 0 if sc.solver == "lbm" else DELTA_KERNELS[sc.ib.delta].support // 2
-        b, tp = wall_shear_rates(ux_mean, float(y_nodes[1] - y_nodes[0]),
-                                 walls.bottom_velocity[0], walls.top_velocity[0], skip)
+        b, tp = scene_wall_shear_rates(load_scene(json.loads(scene_json)), ux_mean,
+                                       float(y_nodes[1] - y_nodes[0]))
         out["wall_shear_rate_bottom"] = np.concatenate([b, np.full(len(X) - len(b), np.nan)])
         out["wall_shear_rate_top"] = np.concatenate([tp, np.full(len(X) - len(tp), np.nan)])
     out.update(t=t, width_m=W, length_m=L)

@@ -19,7 +19,9 @@ def test_every_grid_runs_the_same_cells_and_starts_with_the_same_layer():
     centres and angles; at t = 0 both runs' layers (by membranes and by centres, both walls)
     agree within 0.05 um (the outlines differ only in their markers, h/2 apart); the dt of
     each grid is at most the LBM's at the seed's tau; the run's layer is the mean over the
-    later half of its samples."""
+    later half of its samples; the flow recorded at t = 0 is the developed parabola's (wall
+    shear rate 1100 1/s at both walls to 0.1 %, mean velocity gamma W / 6 to 1 %); the packing
+    keeps every red-cell marker at least h (of the coarsest grid) from the walls."""
     o = cf.Options(**SMALL)
     cells = cf.packed_cells(o)
     assert len(cells) >= 3
@@ -40,6 +42,13 @@ def test_every_grid_runs_the_same_cells_and_starts_with_the_same_layer():
         t = np.asarray(x["series"]["t_s"])
         use = t >= o.t_end / 2 - 1e-12
         assert x["cfl_membrane_mean_um"] == pytest.approx(np.nanmean(v[use][:, :2]), rel=1e-12)
+        assert x["series"]["wall_shear_rate_1_s"][0] == pytest.approx([1100.0] * 2, rel=1e-3)
+        assert x["mean_velocity_start_m_s"] == pytest.approx(1100.0 * 16e-6 / 6, rel=1e-2)
+        assert np.isfinite(x["wall_shear_rate_mean_1_s"])
+    h0 = 16e-6 / min(o.resolutions)
+    X = built[0].structures.X[built[0].structures.slice(
+        built[0].structures.structures.index(built[0].cells))]
+    assert X[:, 1].min() >= h0 * (1 - 1e-9) and X[:, 1].max() <= 16e-6 - h0 * (1 - 1e-9)
     assert r["red_cells"] == len(cells)
 
 

@@ -58,7 +58,7 @@ def scene(solver: str, n: int, preset: str, hematocrit: float, dt: float, thread
             "time": {"dt": f"{dt!r} s", "duration": "1 s"},
             "packing": {"hematocrit": hematocrit, "platelets": 12,
                         "platelet_diameter": "2.38 um", "preset": preset,
-                        "gap": f"{h / 2!r} m", "arrangement": "structured"},
+                        "gap": f"{h!r} m", "arrangement": "structured"},
             "output": {"profile_plot": False, "interval": f"{FRAME_INTERVAL!r} s"},
             "machine": {"threads": int(threads)}}
 

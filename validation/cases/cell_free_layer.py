@@ -5,8 +5,11 @@ at 40 %, at 1100 1/s in a 50 um channel, h = 1/7 um).
     ibframe validate cell-free-layer --solver lbm --resolutions 100,150,200 --json results/cfl.json
 
 The red cells (and platelets, if asked) are packed once, on the coarsest grid, with the gap
-h/2 (the marker spacing there, so it suits every finer grid), and the same cells run on every grid: the runs differ in h
-alone, not in their random placement. Each run starts from the developed Poiseuille profile
+h of that grid (at h/2 the cells next to the walls reach the ghost rows and the walls hold them:
+README, "The first ensembles"; h suits every finer grid), and the same cells run on every grid:
+the runs differ in h alone, not in their placement. Each sample also records the flow (mean
+velocity and the wall shear rate at both walls, :func:`ibframe.blood.scene_wall_shear_rates`),
+so a run whose cells jam the channel shows it. Each run starts from the developed Poiseuille profile
 (driven by the pressure drop that gives 1100 1/s at the walls) and samples the layer every
 --sample of simulated time by both of the seed's definitions (outermost red-cell membrane point
 and red-cell centroids; :func:`ibframe.blood.cell_free_layer`, 1 um x-slabs), at both walls;
@@ -86,10 +89,10 @@ def channel_scene(o: Options, n: int, dt: float, cells: "list | None" = None) ->
            "output": {"profile_plot": False},
            "machine": {"threads": int(o.threads)}}
     if cells is None:
-        # the smallest gap the packing allows (the marker spacing h/2)
+        # the gap h: at h/2 the walls hold the cells next to them (README, "The first ensembles")
         raw["packing"] = {"hematocrit": o.hematocrit, "platelets": o.platelets,
                           "platelet_diameter": "2.38 um", "preset": o.preset,
-                          "gap": f"{h / 2!r} m", "arrangement": o.arrangement}
+                          "gap": f"{h!r} m", "arrangement": o.arrangement}
     else:
         raw["cells"] = cells
     return raw
@@ -123,10 +126,11 @@ def grid_dt(o: Options, n: int, cells: list) -> tuple[float, str]:
 
 
 class LayerRecorder:
-    """A callback: time [s] and the layer [m] by both definitions at both walls."""
+    """A callback: time [s], the layer [m] by both definitions at both walls, and the flow: the
+    mean velocity [m/s] and the wall shear rates [1/s] at both walls."""
 
     def __init__(self):
-        self.t, self.values = [], []
+        self.t, self.values, self.flow = [], [], []
 
     def __call__(self, sim) -> None:
         from ibframe.blood import cell_free_layer
@@ -138,11 +142,16 @@ class LayerRecorder:
         self.t.append(sim.solver.t)
         self.values.append([c["membrane"]["bottom"], c["membrane"]["top"],
                             c["centres"]["bottom"], c["centres"]["top"]])
+        from ibframe.blood import scene_wall_shear_rates
+        ux = sim.solver.fields()["velocity"][0]
+        b, tp = scene_wall_shear_rates(sim.scene, ux.mean(axis=-1), sim.scene.domain.h)
+        self.flow.append([float(ux.mean()), float(b), float(tp)])
 
 
 def _one(o: Options, n: int, cells: list, kept: RunRows) -> dict:
     key = {"options": {k: v for k, v in dataclasses.asdict(o).items()
-                       if k not in ("threads", "rows", "resolutions")}, "n": n}
+                       if k not in ("threads", "rows", "resolutions")}, "n": n,
+           "gap": "h of the coarsest grid"}     # rows packed at h/2 (before 2026-12-18) differ
     row = kept.get(key)
     if row is not None:
         return dict(row)
@@ -163,6 +172,8 @@ def _one(o: Options, n: int, cells: list, kept: RunRows) -> dict:
     t, v = np.asarray(rec.t), np.asarray(rec.values) * 1e6
     use = t >= o.t_end / 2 - 1e-12
     mean = np.nanmean(v[use], axis=0)
+    flow = np.asarray(rec.flow)
+    fmean = np.mean(flow[use], axis=0)
     row = {"n_across": n, "h_m": o.width * 1e-6 / n, "dt_s": dt, "dt_rule": why,
            "steps": int(sim.solver.step_count), "wall_seconds": wall,
            "simulated_ms_per_wall_hour": sim.solver.t * 1e3 / (wall / 3600.0),
@@ -170,7 +181,13 @@ def _one(o: Options, n: int, cells: list, kept: RunRows) -> dict:
            "cfl_membrane_um": mean[:2].tolist(), "cfl_centres_um": mean[2:].tolist(),
            "cfl_membrane_mean_um": float(np.mean(mean[:2])),
            "cfl_centres_mean_um": float(np.mean(mean[2:])),
-           "series": {"t_s": t.tolist(), "cfl_um": v.tolist()}}
+           "mean_velocity_m_s": float(fmean[0]),
+           "mean_velocity_start_m_s": float(flow[0, 0]),
+           "wall_shear_rate_1_s": fmean[1:].tolist(),
+           "wall_shear_rate_mean_1_s": float(np.mean(fmean[1:])),
+           "series": {"t_s": t.tolist(), "cfl_um": v.tolist(),
+                      "mean_velocity_m_s": flow[:, 0].tolist(),
+                      "wall_shear_rate_1_s": flow[:, 1:].tolist()}}
     return dict(kept.put(key, row))
 
 
@@ -241,7 +258,10 @@ def summary(r: dict) -> list[str]:
                      f"{x['cfl_centres_mean_um']:.3g} um by centres "
                      f"({x['centres_minus_finest_um']:+.2f}); dt {x['dt_s']:.3g} s ("
                      f"{x['dt_rule']}), {x['wall_seconds']:.0f} s wall, "
-                     f"{x['simulated_ms_per_wall_hour']:.3g} simulated ms per wall hour")
+                     f"{x['simulated_ms_per_wall_hour']:.3g} simulated ms per wall hour; "
+                     f"mean velocity {x['mean_velocity_start_m_s'] * 1e3:.3g} -> "
+                     f"{x['mean_velocity_m_s'] * 1e3:.3g} mm/s, wall shear rate "
+                     f"{x['wall_shear_rate_mean_1_s']:.0f} 1/s")
     lines.append(f"  coarsest grid within {r['tolerance_um']:g} um of the finest: "
                  f"{r['coarsest_within_tolerance']} across (membranes), "
                  f"{r['coarsest_within_tolerance_centres']} (centres)")
