@@ -60,3 +60,36 @@ def test_the_coarsest_grid_within_half_a_micron_of_the_finest():
     rows[0]["cfl_membrane_mean_um"] = 3.3
     assert cf.coarsest_within(rows) == 150
     assert cf.coarsest_within(rows, tolerance=0.01) == 200
+
+
+def test_the_figure_draws_the_recorded_wall_shear_rate(tmp_path):
+    """Rows that recorded the flow get a third panel whose curves are the mean of both walls'
+    wall shear rates, sample by sample; older rows without it keep the two-panel figure."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from validation.plots import plot_cell_free_layer
+    t = [0.0, 1e-3, 2e-3]
+    g = [[1100.0, 1000.0], [900.0, 700.0], [600.0, 500.0]]
+    run = {"n_across": 100, "h_m": 5e-7, "cfl_membrane_mean_um": 1.5, "cfl_centres_mean_um": 3.0,
+           "series": {"t_s": t, "cfl_um": [[1.0, 1.0, 2.0, 2.0]] * 3, "wall_shear_rate_1_s": g}}
+    result = {"runs": [run], "window_s": [1e-3, 2e-3], "solver": "lbm", "hematocrit": 0.4,
+              "red_cells": 70, "preset": "reduced"}
+    seen = {}
+    import matplotlib.figure
+    orig = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *a, **k):
+        seen["axes"] = fig.axes
+        return orig(fig, *a, **k)
+    matplotlib.figure.Figure.savefig = keep
+    try:
+        plot_cell_free_layer(result, tmp_path / "a.png")
+        assert len(seen["axes"]) == 3
+        y = seen["axes"][2].lines[0].get_ydata()
+        assert np.allclose(y, [1050.0, 800.0, 550.0], rtol=1e-12)
+        del run["series"]["wall_shear_rate_1_s"]
+        plot_cell_free_layer(result, tmp_path / "b.png")
+        assert len(seen["axes"]) == 2
+    finally:
+        matplotlib.figure.Figure.savefig = orig
+    assert (tmp_path / "a.png").stat().st_size > 0 and (tmp_path / "b.png").stat().st_size > 0

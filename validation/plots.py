@@ -294,13 +294,18 @@ def plot_rbc_regimes(results: list, path) -> Path:
 def plot_cell_free_layer(result: dict, path) -> Path:
     """The whole-blood cell-free layer against the grid (the case cell-free-layer): left, each
     run's layer (mean of both walls, both definitions) against h with the finest run's
-    membrane value +-0.5 um shaded; right, the membrane layer against time per grid."""
+    membrane value +-0.5 um shaded; middle, the membrane layer against time per grid; right
+    (runs that recorded the flow), the wall shear rate (mean of both walls) against time per
+    grid, the seed's 1100 1/s dotted: a run whose cells jam the channel shows it there."""
     plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     runs = sorted(result["runs"], key=lambda r: r["h_m"])
     h = np.array([r["h_m"] * 1e6 for r in runs])
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10.0, 3.6), dpi=110)
+    flow = [r for r in runs if "wall_shear_rate_1_s" in r["series"]]
+    fig, axes = plt.subplots(1, 3 if flow else 2, figsize=(14.0 if flow else 10.0, 3.6),
+                             dpi=110)
+    ax, bx = axes[:2]
     ax.plot(h, [r["cfl_membrane_mean_um"] for r in runs], "o-", label="by membranes")
     ax.plot(h, [r["cfl_centres_mean_um"] for r in runs], "s--", label="by centres")
     v = runs[0]["cfl_membrane_mean_um"]
@@ -320,6 +325,17 @@ def plot_cell_free_layer(result: dict, path) -> Path:
     bx.set_ylabel("layer by membranes, both walls [µm]")
     bx.legend(frameon=False, fontsize=8)
     bx.grid(alpha=0.3)
+    if flow:
+        cx = axes[2]
+        for r in flow:
+            t = np.asarray(r["series"]["t_s"]) * 1e3
+            g = np.asarray(r["series"]["wall_shear_rate_1_s"], dtype=float)
+            cx.plot(t, g.mean(axis=1), label=f"{r['n_across']} across")
+        cx.axhline(1100.0, color="0.4", lw=0.8, ls=":")
+        cx.set_xlabel("t [ms]")
+        cx.set_ylabel("wall shear rate, both walls [1/s]")
+        cx.legend(frameon=False, fontsize=8)
+        cx.grid(alpha=0.3)
     fig.suptitle(f"cell-free-layer ({result['solver']}, {100 * result['hematocrit']:g} % "
                  f"hematocrit, {result['red_cells']} red cells, preset {result['preset']})",
                  fontsize=9)
