@@ -27,6 +27,15 @@ def test_bench_coupled_report_is_consistent():
                         sum(iso[p] for p in IB_PHASES) / iso["fluid"], rel_tol=1e-12)
 
 
+def test_bench_coupled_in_float32_uses_float32_grids():
+    """--precision float32: the LBM's populations and the IB force / velocity grids are float32
+    (the report says which), the step is still the sum of its phases."""
+    r = run(Options(steps=2, blocks=1, precision="float32"))
+    assert r["precision"] == "float32"
+    assert math.isclose(r["seconds_per_step"], sum(r["split_seconds"].values()), rel_tol=1e-12)
+    assert run(Options(steps=1, blocks=1))["precision"] == "float64"
+
+
 def test_whole_blood_bench_gives_each_combination_its_dt_and_rate():
     """bench whole-blood on a coarse grid (40 across, 10 % hematocrit), LBM, both presets: one
     row each; the seed's red cell (K = 5e2 dyn/cm) gets dt / sqrt(500 / 4) of the reduced

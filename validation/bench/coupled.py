@@ -25,7 +25,8 @@ from collections import defaultdict
 
 import numpy as np
 
-from ..base import Benchmark, Integer, LoadRecord, SolverName, Threads, options
+from ..base import Benchmark, Choice, Integer, LoadRecord, OptionError, SolverName, Threads, \
+    options
 from ..cases._common import CF2010_H, CF2010_SHEAR_RATE, DENSITY, VISCOSITY
 
 PHASES = ("stencil", "forces", "spread", "fluid", "interpolate", "advance")
@@ -43,9 +44,12 @@ class Options:
     """Steps per timed block. Default: about 0.5 s of work per block."""
     blocks: Integer(ge=1) = 5
     """Timed blocks; the report is the median over them. Default 5."""
+    precision: Choice("float64", "float32") = "float64"
+    """The LBM's storage precision (``lbm.precision``), which is also that of the IB force and
+    velocity grids (spreading and interpolation still add in float64). Default float64."""
 
 
-def bench_scene(solver: str = "lbm", threads: int = 0) -> dict:
+def bench_scene(solver: str = "lbm", threads: int = 0, precision: str = "float64") -> dict:
     cells = []
     for i in range(10):
         for j in range(14):
@@ -55,7 +59,8 @@ def bench_scene(solver: str = "lbm", threads: int = 0) -> dict:
             "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
             "flow": {"drive": "wall_shear_rate", "wall_shear_rate": f"{CF2010_SHEAR_RATE:g} 1/s"},
             "time": {"dt": "2e-8 s", "duration": "1 s"},
-            "machine": {"threads": threads}, "cells": cells}
+            "machine": {"threads": threads}, "cells": cells,
+            **({"lbm": {"precision": precision}} if solver == "lbm" else {})}
 
 
 def _timeit(fn, k):
@@ -88,7 +93,7 @@ class _PhaseClock:
 
 
 def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = None,
-                  blocks: int = 5) -> dict:
+                  blocks: int = 5, precision: str = "float64") -> dict:
     """Time the coupled step (module docstring); ``steps`` per block (default: ~0.5 s each).
     threads: 0 = automatic (the cores other processes leave free now,
     :func:`ibframe.threads.auto_threads`); the count used is in the result. The other
@@ -108,7 +113,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     used = auto_threads(int(threads))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)  # reported in the result instead
-        sim = build(load_scene(bench_scene(solver, used)))
+        sim = build(load_scene(bench_scene(solver, used, precision)))
     S, C, st, scheme = sim.solver, sim.coupling, sim.structures, sim.scheme
     X0 = st.X.copy()
     clock = _PhaseClock()
@@ -171,7 +176,7 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
              "clear": _median_time(lambda: _kernels.probe_clear(buf), k)}
     record.stop()
     ib = sum(split[p] for p in IB_PHASES)
-    return {"case": "coupled", "solver": solver, "grid": [g.nx, g.interior.stop - g.interior.start],
+    return {"case": "coupled", "solver": solver, "precision": str(f.dtype), "grid": [g.nx, g.interior.stop - g.interior.start],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
             "threads": nthreads, "threads_requested": int(threads), "steps": steps,
             "blocks": len(per_block),
@@ -190,8 +195,16 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
 
 def run(o: Options) -> dict:
     """``ibframe bench coupled``: the coupled whole-blood step (module docstring)."""
-    return bench_coupled(solver=o.fluid, threads=o.threads, steps=o.steps, blocks=o.blocks)
+    return bench_coupled(solver=o.fluid, threads=o.threads, steps=o.steps, blocks=o.blocks,
+                         precision=o.precision)
+
+
+def check(o: Options) -> None:
+    """Refuse a precision the fluid solver has no option for, before any work."""
+    if o.precision != "float64" and o.fluid != "lbm":
+        raise OptionError(f"--precision {o.precision}: only the LBM has a storage precision "
+                          f"(--fluid lbm); the {o.fluid} solver runs in float64")
 
 
 BENCHMARK = Benchmark("coupled", "one coupled IB step of Crowl & Fogelson's 40 % whole blood "
-                      "(140 RBCs, 350 x 700 lattice), phase by phase", Options, run)
+                      "(140 RBCs, 350 x 700 lattice), phase by phase", Options, run, check)
