@@ -238,7 +238,8 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
     "cfl_centres_top" (frames,) [m], "platelet_y" (frames, n_platelets) [m] (polygon
     centroids), "wall_shear_rate_bottom", "wall_shear_rate_top" (frames,) [1/s]
     (:func:`wall_shear_rates` of the x-averaged velocity; NaN without velocity frames),
-    "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
+    "mean_velocity" (frames,) [m/s] (the x-velocity averaged over the channel's nodes: the flow
+    rate per width; NaN without velocity frames), "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
     import json
 
     from .io import open_for_reading
@@ -277,6 +278,9 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
             out["platelet_y"][n] = cell_centroids(Xn, offsets, L)[plt_, 1]
     for w in ("bottom", "top"):
         out[f"wall_shear_rate_{w}"] = np.full(len(X), np.nan)
+    out["mean_velocity"] = np.full(len(X), np.nan)
+    if ux_mean is not None and len(ux_mean):
+        out["mean_velocity"][:len(ux_mean)] = ux_mean.mean(axis=-1)
     if ux_mean is not None and len(y_nodes) > 2:
         from .scene import load_scene
         b, tp = scene_wall_shear_rates(load_scene(json.loads(scene_json)), ux_mean,

@@ -291,8 +291,11 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     over the window and in the first frames); the wall shear rate as the seed measures it, the time average of
     the velocity gradient at the wall, :func:`ibframe.blood.wall_shear_rates`), "series" (one
     dict per run: "index", "seed", and every frame's "t" [s], "cfl_membrane_bottom/top",
-    "cfl_centres_bottom/top" [m], "platelet_y" (frames, platelets) [m]; arrays, kept out of the
-    JSON by :func:`write_aggregate`) and "width_m"} or, with no finished run, the same keys
+    "cfl_centres_bottom/top" [m], "platelet_y" (frames, platelets) [m], "wall_shear_rate_bottom/
+    top" [1/s], "mean_velocity" [m/s]; arrays, kept out of the JSON by :func:`write_aggregate`),
+    "mean_velocity_m_s" / "mean_velocity_start_m_s" ({"mean", "sem", "values"} over runs: the
+    channel-averaged x-velocity over the window and in the first frame; a suspension that jams
+    shows here) and "width_m"} or, with no finished run, the same keys
     empty."""
     from .blood import blood_series, excess_null, near_wall_enrichment, near_wall_excess
     t_end = scene.time.duration if t_end is None else float(t_end)
@@ -305,7 +308,9 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         s = blood_series(m["h5"])
         series.append({"index": m["index"], "seed": m["seed"], **{
             k: s[k] for k in ("t", "cfl_membrane_bottom", "cfl_membrane_top",
-                              "cfl_centres_bottom", "cfl_centres_top", "platelet_y")}})
+                              "cfl_centres_bottom", "cfl_centres_top", "platelet_y",
+                              "wall_shear_rate_bottom", "wall_shear_rate_top",
+                              "mean_velocity")}})
         W = s["width_m"]
         use = (s["t"] >= t_from - 1e-12) & (s["t"] <= t_end * (1 + 1e-9) + 1e-15)
         frames_used += int(use.sum())
@@ -327,6 +332,10 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
                                       if use.any() and np.isfinite(
                                           s[f"wall_shear_rate_{w}"][use]).any() else None
                                       for w in ("bottom", "top")]
+        v = s["mean_velocity"]
+        row["mean_velocity_m_s"] = [float(np.nanmean(v[use])) if use.any() and
+                                    np.isfinite(v[use]).any() else None]
+        row["mean_velocity_start_m_s"] = [float(v[0]) if len(v) and np.isfinite(v[0]) else None]
         row["excess_ratio"] = (near_wall_excess(mine, 0.0, W, bins, n_boot=200, seed=seed)
                                ["excess_ratio"] if mine else None)
         row["enrichment_ratio"] = (near_wall_enrichment(mine, 0.0, W, ENRICHMENT_WITHIN, r_p,
@@ -350,7 +359,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         out["enrichment_start"] = near_wall_enrichment(starts, 0.0, W, ENRICHMENT_WITHIN,
                                                        r_p, n_boot=n_boot, seed=seed)
     for key in ("cfl_membrane_um", "cfl_centres_um", "cfl_membrane_start_um",
-                "cfl_centres_start_um", "wall_shear_rate_1_s"):
+                "cfl_centres_start_um", "wall_shear_rate_1_s", "mean_velocity_m_s",
+                "mean_velocity_start_m_s"):
         vals = [v for r in rows for v in r[key] if v is not None and math.isfinite(v)]
         out[key] = ({"mean": float(np.mean(vals)),
                                "sem": float(np.std(vals, ddof=1) / math.sqrt(len(vals)))
@@ -500,6 +510,12 @@ def summary_lines(result: dict) -> list:
         sem = f" +- {c['sem']:.2g}" if c["sem"] is not None else ""
         lines.append(f"ibframe: wall shear rate reached: {c['mean']:.4g}{sem} 1/s (time average "
                      "of the velocity gradient at the walls)")
+    c, c0 = result.get("mean_velocity_m_s"), result.get("mean_velocity_start_m_s")
+    if c is not None:
+        sem = f" +- {c['sem'] * 1e3:.2g}" if c["sem"] is not None else ""
+        start = f"; {c0['mean'] * 1e3:.3g} mm/s in the first frame" if c0 is not None else ""
+        lines.append(f"ibframe: mean velocity (the flow rate per width): {c['mean'] * 1e3:.3g}"
+                     f"{sem} mm/s{start}")
     for f in result["failed"]:
         lines.append(f"ibframe: run {f['index']} (seed {f['seed']}) failed: {f['error']}")
     return lines

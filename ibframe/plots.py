@@ -989,12 +989,17 @@ def plot_ensemble_series(result: dict, path) -> Path:
     """An ensemble against time (Crowl & Fogelson 2010, Figs. 8 and 10): the cell-free layer
     [µm] by the outermost membranes and by the cell centres (each run thin, the mean of both
     walls; the runs' mean thick), and every platelet's lateral position [µm] (one colour per
-    run), the averaging window shaded. ``result``: :func:`ibframe.ensemble.aggregate`'s dict
+    run), the averaging window shaded; with velocity frames a fourth panel, the flow: each run's
+    wall shear rate (mean of both walls, solid; the seed's 1100 1/s dotted) and its channel-mean
+    velocity (dashed, right axis). ``result``: :func:`ibframe.ensemble.aggregate`'s dict
     (with "series")."""
     plt = pyplot()
     path = Path(path)
     series = result["series"]
-    fig, axs = plt.subplots(1, 3, figsize=(12.0, 3.8), dpi=110)
+    flow = [r for r in series if np.isfinite(np.asarray(r.get("mean_velocity", [np.nan]),
+                                                        dtype=float)).any()]
+    fig, axs = plt.subplots(1, 4 if flow else 3, figsize=(16.0 if flow else 12.0, 3.8),
+                            dpi=110)
     lo, hi = (v * 1e3 for v in result["window_s"])
     for ax, d, label in ((axs[0], "membrane", "outermost membranes"),
                          (axs[1], "centres", "cell centres")):
@@ -1034,4 +1039,22 @@ def plot_ensemble_series(result: dict, path) -> Path:
     else:
         axs[2].text(0.5, 0.5, "no platelets", ha="center", va="center",
                     transform=axs[2].transAxes)
+    if flow:
+        ax = axs[3]
+        vx = ax.twinx()
+        for k, r in enumerate(series):
+            if r not in flow:
+                continue
+            t = np.asarray(r["t"]) * 1e3
+            g = 0.5 * (np.asarray(r["wall_shear_rate_bottom"], dtype=float)
+                       + np.asarray(r["wall_shear_rate_top"], dtype=float))
+            ax.plot(t, g, lw=0.9, color=f"C{k % 10}")
+            vx.plot(t, np.asarray(r["mean_velocity"], dtype=float) * 1e3, lw=0.9, ls="--",
+                    color=f"C{k % 10}")
+        ax.axhline(1100.0, color="0.4", lw=0.8, ls=":")
+        ax.axvspan(lo, hi, color="0.9", zorder=0)
+        ax.set_xlabel("t [ms]")
+        ax.set_ylabel("wall shear rate, both walls [1/s] (solid)")
+        vx.set_ylabel("mean velocity [mm/s] (dashed)")
+        vx.set_ylim(bottom=0)
     return _save_png(fig, path)

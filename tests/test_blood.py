@@ -231,7 +231,7 @@ def test_a_developed_start_is_the_steady_profile_and_its_wall_shear_rate_is_read
     at 3 ms from a developed start and from rest alike); the wall shear rate blood_series
     reads from the file is 1100 1/s at t = 0 (to round-off) and within 1 % at the end at both
     walls (measured: 1100 on both solvers; the FFT's rises to 1113 at 0.2 ms while its walls
-    build their force)."""
+    build their force); the channel-mean velocity it reads is the parabola's gamma W / 6."""
     import warnings
 
     from ibframe.blood import blood_series
@@ -257,3 +257,6 @@ def test_a_developed_start_is_the_steady_profile_and_its_wall_shear_rate_is_read
     assert s["wall_shear_rate_bottom"][0] == pytest.approx(1100, rel=1e-9)
     assert s["wall_shear_rate_bottom"][-1] == pytest.approx(1100, rel=0.01)
     assert s["wall_shear_rate_top"][-1] == pytest.approx(1100, rel=0.01)
+    # the channel-mean velocity: the parabola's gamma W / 6 (its midpoint-node mean to 0.1 %)
+    assert s["mean_velocity"][0] == pytest.approx(1100 * 50e-6 / 6, rel=1e-3)
+    assert s["mean_velocity"][-1] == pytest.approx(1100 * 50e-6 / 6, rel=max(bound, 1e-3) + 0.01)

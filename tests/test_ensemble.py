@@ -66,7 +66,9 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
     """Three runs (seeds 5, 6, 7) on an existing scheduler: three files whose first-frame
     platelet positions differ; 9 platelets pooled; the pooled excess and its interval equal
     near_wall_excess of the files' platelets over the later half (to round-off: same bootstrap
-    seed); a rerun reads every run back and gives the same aggregate."""
+    seed); each run's series (layer, platelets, wall shear rate, mean velocity) is its file's;
+    the mean velocity over runs is the mean of the runs' window means; a rerun reads every run
+    back and gives the same aggregate."""
     out = tmp_path / "ens"
     r = en.run_ensemble(scene, 3, scheduler=scheduler, output=out, progress=False,
                         log=lambda *a: None)
@@ -99,6 +101,16 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
             np.testing.assert_array_equal(g["t"][...], s["t"])
             np.testing.assert_array_equal(g["platelet_y"][...], s["platelet_y"])
             np.testing.assert_array_equal(g["cfl_membrane_top"][...], s["cfl_membrane_top"])
+            np.testing.assert_array_equal(g["mean_velocity"][...], s["mean_velocity"])
+            np.testing.assert_array_equal(g["wall_shear_rate_top"][...], s["wall_shear_rate_top"])
+    # the channel-mean velocity: the mean over runs of each run's window mean, and the start
+    v = [blood_series(out / f"run_{i:03d}" / "tiny_blood.h5")["mean_velocity"] for i in range(3)]
+    assert np.isfinite(v[0]).all()
+    window = [np.mean(x[blood_series(out / "run_000" / "tiny_blood.h5")["t"] >= 2e-6 - 1e-12])
+              for x in v]
+    assert r["mean_velocity_m_s"]["mean"] == pytest.approx(np.mean(window), rel=1e-12)
+    assert r["mean_velocity_start_m_s"]["mean"] == pytest.approx(np.mean([x[0] for x in v]),
+                                                                 rel=1e-12)
     assert json.loads((out / "ensemble.json").read_text())["platelets_pooled"] == 9
     assert "series" not in json.loads((out / "ensemble.json").read_text())
     assert (out / "ensemble.png").stat().st_size > 1000
