@@ -321,6 +321,10 @@ class Packing:
     angle_jitter_deg: Number(ge=0, le=90) = 30.0
     """Largest rotation [degrees] of a cell from the flow direction in the 'structured'
     arrangement (smaller where a slot is too tight for it)."""
+    marker_spacing: Number(gt=0) = 0.5
+    """Marker spacing of the cells placed (``cells[i].marker_spacing``), in units of h; the
+    seed's h/2 by default. Above 0.5 cells may leak, and a warning says so; the count of red
+    cells for the hematocrit is that of the h/2 outline whatever the spacing."""
 
 
 @scene_dataclass

@@ -41,14 +41,17 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
 
     Two outlines whose markers are all at least their marker spacing apart cannot cross (a
     crossing point lies within half a spacing of a marker of each), so the marker distance kept
-    is ``max(gap, largest marker spacing)``; from a wall it is ``max(gap, h/2)``, the bound
+    is ``max(gap, largest marker spacing)`` (the hand-listed cells' and ``packing.marker_spacing``
+    h, the placed cells'); from a wall it is ``max(gap, h/2)``, the bound
     :func:`structures.cells.build_cells` checks."""
     pk = scene.packing
     params = cell_params(scene, h)
-    gap = max(h if pk.gap is None else pk.gap, 0.5 * h, *(p.spacing for p in params))
+    ms = pk.marker_spacing * h                  # the placed cells' marker spacing [m]
+    gap = max(h if pk.gap is None else pk.gap, 0.5 * h, ms, *(p.spacing for p in params))
     wall_gap = max(h if pk.gap is None else pk.gap, 0.5 * h)
-    rbc = _outline("rbc", 0.5 * h, None)
-    n_rbc = int(round(pk.hematocrit * Lx * width / abs(signed_area(rbc))))
+    n_rbc = int(round(pk.hematocrit * Lx * width
+                      / abs(signed_area(_outline("rbc", 0.5 * h, None)))))
+    rbc = _outline("rbc", ms, None)
     if pk.hematocrit > 0 and n_rbc == 0:
         import warnings
 
@@ -67,7 +70,7 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
     todo = [("rbc", None, rbc)] * n_rbc
     if pk.platelets:
         todo += [("platelet", pk.platelet_diameter,
-                  _outline("platelet", 0.5 * h, pk.platelet_diameter))] * pk.platelets
+                  _outline("platelet", ms, pk.platelet_diameter))] * pk.platelets
     if not todo:
         return []
     # the cells placed so far (hand-listed first, at their initial outlines): centre, markers,
@@ -124,7 +127,7 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
                 continue
             placed.append((np.array([cx, cy]), P, r_out))
             T = tree()
-            out.append(_cell_entry(kind, diam, cx, cy, ang, pk.preset))
+            out.append(_cell_entry(kind, diam, cx, cy, ang, pk.preset, pk.marker_spacing))
             break
         else:
             raise PackingError(
@@ -137,10 +140,10 @@ def pack_cells(scene, h: float, Lx: float, walls: bool, width: float,
     return out
 
 
-def _cell_entry(kind, diam, cx, cy, ang, preset) -> Cell:
+def _cell_entry(kind, diam, cx, cy, ang, preset, marker_spacing=0.5) -> Cell:
     return Cell(kind=kind, center=(f"{cx!r} m", f"{cy!r} m"), angle_deg=math.degrees(ang),
                 diameter=None if diam is None else f"{diam!r} m",
-                preset=preset if kind == "rbc" else None)
+                preset=preset if kind == "rbc" else None, marker_spacing=marker_spacing)
 
 
 def lattices(n: int, extent, gap: float, Lx: float, height: float) -> list:
@@ -239,7 +242,8 @@ def _structured(scene, todo, placed, hand, clashes, gap, wall_gap, Lx, width, wa
                 P = Q + (cx, cy)
                 if clashes(hand, P, cx, cy, float(np.max(np.hypot(*Q.T)))):
                     continue
-                out.append(_cell_entry(kind, diam, cx % Lx, cy, ang, pk.preset))
+                out.append(_cell_entry(kind, diam, cx % Lx, cy, ang, pk.preset,
+                                       pk.marker_spacing))
                 break
             else:
                 if not free.any():

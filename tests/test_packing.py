@@ -41,6 +41,31 @@ def test_packing_reaches_the_hematocrit_without_contacts():
     assert hct == pytest.approx(0.3, abs=0.5 * rbc_area / (40e-6 * 20e-6))
 
 
+def test_packing_marker_spacing_sets_the_placed_cells_markers_and_the_gap():
+    """packing.marker_spacing = 1 (markers h apart): every placed cell carries it, each red cell
+    has half the markers of the h/2 default (+-1), the red-cell count (from the h/2 outline)
+    and, with the structured start, the centres and angles are those of the default (to
+    0.02 um and 0.1 degrees: the slots differ by the outlines' nm-small extents), and two
+    cells' markers stay at least h apart whatever packing.gap says."""
+    a = packed(hct=0.3, platelets=2, gap="0.25 um", packing={"arrangement": "structured"})
+    b = packed(hct=0.3, platelets=2, gap="0.25 um",
+               packing={"arrangement": "structured", "marker_spacing": 1.0})
+    assert all(c.marker_spacing == 1.0 for c in b.scene.cells)
+    assert [c.kind for c in a.scene.cells] == [c.kind for c in b.scene.cells]
+    na, nb = np.diff(a.cells.offsets), np.diff(b.cells.offsets)
+    rbc = np.array([c.kind == "rbc" for c in a.scene.cells])
+    assert np.all(np.abs(na[rbc] - 2 * nb[rbc]) <= 2)
+    assert _min_distance_between_cells(b, 40e-6) >= H * (1 - 1e-12)
+    c = packed(hct=0.3, platelets=2, gap="0.5 um", packing={"arrangement": "structured"})
+    d = packed(hct=0.3, platelets=2, gap="0.5 um",
+               packing={"arrangement": "structured", "marker_spacing": 1.0})
+    # the same draws: the slots and jitter differ only by the outlines' extents (nm apart)
+    np.testing.assert_allclose([x.center for x in c.scene.cells],
+                               [x.center for x in d.scene.cells], rtol=0, atol=0.02e-6)
+    np.testing.assert_allclose([x.angle_deg for x in c.scene.cells],
+                               [x.angle_deg for x in d.scene.cells], rtol=0, atol=0.1)
+
+
 def test_same_seed_same_cells_other_seed_other_cells():
     a, b, c = packed(seed=4), packed(seed=4), packed(seed=5)
     np.testing.assert_array_equal(a.structures.X, b.structures.X)
