@@ -260,3 +260,37 @@ def test_a_developed_start_is_the_steady_profile_and_its_wall_shear_rate_is_read
     # the channel-mean velocity: the parabola's gamma W / 6 (its midpoint-node mean to 0.1 %)
     assert s["mean_velocity"][0] == pytest.approx(1100 * 50e-6 / 6, rel=1e-3)
     assert s["mean_velocity"][-1] == pytest.approx(1100 * 50e-6 / 6, rel=max(bound, 1e-3) + 0.01)
+
+
+def test_the_bootstrap_intervals_cover_the_true_value_at_about_their_rate():
+    """Coverage on synthetic data with a known answer: platelet wall distances from a density
+    3x the centre's in [2.5, 5) um of each wall and 1 elsewhere (100 experiments of 300
+    platelets, one sample each, 100 resamples). The true excess (10 bins of 2.5 um) is 3 at
+    3.75 um and the true enrichment within 5 um is (10 / 30) / (5 / 25) = 5/3. The 95 %
+    intervals must contain them in 85-100 % of the experiments (binomial sd 2.2 %: a correct
+    interval fails this in < 1e-4 of seeds; an interval half as wide covers ~68 %). Measured
+    with 200 experiments of 400 platelets, 200 resamples: 0.92 (enrichment), 0.935 (excess,
+    and the peak bin's concentration): the percentile bootstrap's usual slight undercoverage."""
+    from ibframe.blood import near_wall_enrichment
+    rng = np.random.default_rng(11)
+    half = W / 2
+
+    def draw(n):
+        d = []
+        while len(d) < n:
+            x = rng.uniform(0, half, n)
+            keep = rng.uniform(0, 3, n) < np.where((x >= 2.5e-6) & (x < 5e-6), 3.0, 1.0)
+            d.extend(x[keep])
+        d = np.asarray(d[:n])
+        return np.where(rng.random(n) < 0.5, W - d, d)
+
+    M = 100
+    cover_excess = cover_enrichment = 0
+    for m in range(M):
+        units = [np.atleast_1d(v) for v in draw(300)]
+        r = near_wall_excess(units, 0.0, W, bins=10, n_boot=100, seed=m)
+        cover_excess += r["excess_ratio_ci"][0] <= 3.0 <= r["excess_ratio_ci"][1]
+        e = near_wall_enrichment(units, 0.0, W, 5e-6, 0.0, n_boot=100, seed=m)
+        cover_enrichment += e["ratio_ci"][0] <= 5 / 3 <= e["ratio_ci"][1]
+    assert 0.85 <= cover_excess / M <= 1.0
+    assert 0.85 <= cover_enrichment / M <= 1.0
