@@ -271,7 +271,6 @@ def test_the_bootstrap_intervals_cover_the_true_value_at_about_their_rate():
     interval fails this in < 1e-4 of seeds; an interval half as wide covers ~68 %). Measured
     with 200 experiments of 400 platelets, 200 resamples: 0.92 (enrichment), 0.935 (excess,
     and the peak bin's concentration): the percentile bootstrap's usual slight undercoverage."""
-    from ibframe.blood import near_wall_enrichment
     rng = np.random.default_rng(11)
     half = W / 2
 
