@@ -60,18 +60,27 @@ def test_the_coarsest_grid_within_half_a_micron_of_the_finest():
     rows[0]["cfl_membrane_mean_um"] = 3.3
     assert cf.coarsest_within(rows) == 150
     assert cf.coarsest_within(rows, tolerance=0.01) == 200
+    # the flow: relative to the finest run's mean velocity
+    for r, v in zip(rows, (0.73e-3, 2.9e-3, 3.1e-3)):
+        r["mean_velocity_m_s"] = v
+    assert cf.coarsest_within(rows, "mean_velocity_m_s", 0.1, relative=True) == 150
+    assert cf.coarsest_within(rows, "mean_velocity_m_s", 0.05, relative=True) == 200
+    del rows[0]["mean_velocity_m_s"]                 # a row kept before the flow was recorded
+    assert cf.coarsest_within(rows, "mean_velocity_m_s", 0.1, relative=True) is None
 
 
 def test_the_figure_draws_the_recorded_wall_shear_rate(tmp_path):
-    """Rows that recorded the flow get a third panel whose curves are the mean of both walls'
-    wall shear rates, sample by sample; older rows without it keep the two-panel figure."""
+    """Rows that recorded the flow get a third panel, the mean velocity in mm/s, and a fourth
+    whose curves are the mean of both walls' wall shear rates, sample by sample; older rows
+    without them keep the two-panel figure."""
     import matplotlib
     matplotlib.use("Agg")
     from validation.plots import plot_cell_free_layer
     t = [0.0, 1e-3, 2e-3]
     g = [[1100.0, 1000.0], [900.0, 700.0], [600.0, 500.0]]
     run = {"n_across": 100, "h_m": 5e-7, "cfl_membrane_mean_um": 1.5, "cfl_centres_mean_um": 3.0,
-           "series": {"t_s": t, "cfl_um": [[1.0, 1.0, 2.0, 2.0]] * 3, "wall_shear_rate_1_s": g}}
+           "series": {"t_s": t, "cfl_um": [[1.0, 1.0, 2.0, 2.0]] * 3, "wall_shear_rate_1_s": g,
+                      "mean_velocity_m_s": [9e-3, 3e-3, 1e-3]}}
     result = {"runs": [run], "window_s": [1e-3, 2e-3], "solver": "lbm", "hematocrit": 0.4,
               "red_cells": 70, "preset": "reduced"}
     seen = {}
@@ -84,8 +93,9 @@ def test_the_figure_draws_the_recorded_wall_shear_rate(tmp_path):
     matplotlib.figure.Figure.savefig = keep
     try:
         plot_cell_free_layer(result, tmp_path / "a.png")
-        assert len(seen["axes"]) == 3
-        y = seen["axes"][2].lines[0].get_ydata()
+        assert len(seen["axes"]) == 4
+        assert np.allclose(seen["axes"][2].lines[0].get_ydata(), [9.0, 3.0, 1.0], rtol=1e-12)
+        y = seen["axes"][3].lines[0].get_ydata()
         assert np.allclose(y, [1050.0, 800.0, 550.0], rtol=1e-12)
         del run["series"]["wall_shear_rate_1_s"]
         plot_cell_free_layer(result, tmp_path / "b.png")

@@ -294,16 +294,17 @@ def plot_rbc_regimes(results: list, path) -> Path:
 def plot_cell_free_layer(result: dict, path) -> Path:
     """The whole-blood cell-free layer against the grid (the case cell-free-layer): left, each
     run's layer (mean of both walls, both definitions) against h with the finest run's
-    membrane value +-0.5 um shaded; middle, the membrane layer against time per grid; right
-    (runs that recorded the flow), the wall shear rate (mean of both walls) against time per
-    grid, the seed's 1100 1/s dotted: a run whose cells jam the channel shows it there."""
+    membrane value +-0.5 um shaded; second, the membrane layer against time per grid; for runs
+    that recorded the flow, third the channel-mean velocity (the flow rate per width) and fourth
+    the wall shear rate (mean of both walls, the seed's 1100 1/s dotted) against time per grid:
+    a grid on which the cells jam the channel shows it there."""
     plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     runs = sorted(result["runs"], key=lambda r: r["h_m"])
     h = np.array([r["h_m"] * 1e6 for r in runs])
     flow = [r for r in runs if "wall_shear_rate_1_s" in r["series"]]
-    fig, axes = plt.subplots(1, 3 if flow else 2, figsize=(14.0 if flow else 10.0, 3.6),
+    fig, axes = plt.subplots(1, 4 if flow else 2, figsize=(18.0 if flow else 10.0, 3.6),
                              dpi=110)
     ax, bx = axes[:2]
     ax.plot(h, [r["cfl_membrane_mean_um"] for r in runs], "o-", label="by membranes")
@@ -326,11 +327,18 @@ def plot_cell_free_layer(result: dict, path) -> Path:
     bx.legend(frameon=False, fontsize=8)
     bx.grid(alpha=0.3)
     if flow:
-        cx = axes[2]
+        vx, cx = axes[2], axes[3]
         for r in flow:
             t = np.asarray(r["series"]["t_s"]) * 1e3
+            vx.plot(t, np.asarray(r["series"]["mean_velocity_m_s"], dtype=float) * 1e3,
+                    label=f"{r['n_across']} across")
             g = np.asarray(r["series"]["wall_shear_rate_1_s"], dtype=float)
             cx.plot(t, g.mean(axis=1), label=f"{r['n_across']} across")
+        vx.set_xlabel("t [ms]")
+        vx.set_ylabel("mean velocity [mm/s]")
+        vx.set_ylim(bottom=0)
+        vx.legend(frameon=False, fontsize=8)
+        vx.grid(alpha=0.3)
         cx.axhline(1100.0, color="0.4", lw=0.8, ls=":")
         cx.set_xlabel("t [ms]")
         cx.set_ylabel("wall shear rate, both walls [1/s]")

@@ -14,8 +14,9 @@ so a run whose cells jam the channel shows it. Each run starts from the develope
 --sample of simulated time by both of the seed's definitions (outermost red-cell membrane point
 and red-cell centroids; :func:`ibframe.blood.cell_free_layer`, 1 um x-slabs), at both walls;
 the layer of a run is its mean over the later half (the window) and both walls. The coarsest
-grid whose membrane-definition layer is within 0.5 um of the finest run's is the candidate for
-the whole-blood quick preset.
+grid whose membrane-definition layer is within 0.5 um of the finest run's, and whose mean
+velocity (the flow rate) is within 10 % of the finest's, is the candidate for the whole-blood
+quick preset: the layer alone can agree while the flow does not.
 """
 from __future__ import annotations
 
@@ -34,6 +35,10 @@ from ._common import DENSITY, VISCOSITY
 
 #: the issue's tolerance [um] on the layer thickness against the finest run
 TOLERANCE_UM = 0.5
+#: the tolerance on the mean velocity (the flow rate) against the finest run, relative: the layer
+#: can agree while the suspension's flow does not (measured 2026-12-18: 40 %, 0.73 mm/s on
+#: h = 0.5 um against 2.97 mm/s on h = 1/3 um, the layers 1.69 and 1.65 um)
+FLOW_TOLERANCE = 0.1
 #: the seed's wall shear rate [1/s]
 WALL_SHEAR_RATE = 1100.0
 
@@ -192,10 +197,14 @@ def _one(o: Options, n: int, cells: list, kept: RunRows) -> dict:
 
 
 def coarsest_within(rows: list, key: str = "cfl_membrane_mean_um",
-                    tolerance: float = TOLERANCE_UM) -> "int | None":
-    """The smallest n_across whose ``key`` is within ``tolerance`` of the finest row's."""
+                    tolerance: float = TOLERANCE_UM, relative: bool = False) -> "int | None":
+    """The smallest n_across whose ``key`` is within ``tolerance`` of the finest row's (of
+    |finest| times it when ``relative``); None when a row lacks the key (rows kept before it)."""
+    if any(r.get(key) is None for r in rows):
+        return None
     finest = max(rows, key=lambda r: r["n_across"])
-    ok = [r["n_across"] for r in rows if abs(r[key] - finest[key]) <= tolerance]
+    tol = tolerance * abs(finest[key]) if relative else tolerance
+    ok = [r["n_across"] for r in rows if abs(r[key] - finest[key]) <= tol]
     return min(ok) if ok else None
 
 
@@ -215,6 +224,9 @@ def run(o: Options) -> dict:
             "tolerance_um": TOLERANCE_UM,
             "coarsest_within_tolerance": coarsest_within(rows),
             "coarsest_within_tolerance_centres": coarsest_within(rows, "cfl_centres_mean_um"),
+            "flow_tolerance": FLOW_TOLERANCE,
+            "coarsest_within_flow_tolerance": coarsest_within(rows, "mean_velocity_m_s",
+                                                              FLOW_TOLERANCE, relative=True),
             "runs_read_back": kept.reused}
 
 
@@ -264,7 +276,9 @@ def summary(r: dict) -> list[str]:
                      f"{x['wall_shear_rate_mean_1_s']:.0f} 1/s")
     lines.append(f"  coarsest grid within {r['tolerance_um']:g} um of the finest: "
                  f"{r['coarsest_within_tolerance']} across (membranes), "
-                 f"{r['coarsest_within_tolerance_centres']} (centres)")
+                 f"{r['coarsest_within_tolerance_centres']} (centres); within "
+                 f"{100 * r['flow_tolerance']:g} % of its mean velocity (the flow rate): "
+                 f"{r['coarsest_within_flow_tolerance']} across")
     return lines
 
 
