@@ -14,6 +14,19 @@ def circle(cx, cy, r, n=200):
     return np.c_[cx + r * np.cos(t), cy + r * np.sin(t)]
 
 
+def draw_peaked(rng, n, lo, hi):
+    """n platelet y [m] in the channel of width W whose wall distance has a density 3x the
+    centre's in [lo, hi) and 1 elsewhere, at either wall with equal odds (rejection sampling)."""
+    d = []
+    while len(d) < n:
+        x = rng.uniform(0, W / 2, n)
+        keep = rng.uniform(0, 3, n) < np.where((x >= lo) & (x < hi), 3.0, 1.0)
+        d.extend(x[keep])
+    d = np.asarray(d[:n])
+    top = rng.random(n) < 0.5
+    return np.where(top, W - d, d)
+
+
 def cells(*shapes):
     X = np.vstack(shapes)
     offsets = np.cumsum([0] + [len(s) for s in shapes])
@@ -134,19 +147,7 @@ def test_a_known_near_wall_peak_is_found_with_its_height_and_place():
     the 3x band over 1.5 of its 2.5 um: expected concentration (1.5 x 3 + 1 x 1) / 2.5 = 2.2
     at 3.75 um; the 95 % interval contains it and is narrower than 0.4."""
     rng = np.random.default_rng(3)
-    half = W / 2
-
-    def draw(n):
-        d = []
-        while len(d) < n:
-            x = rng.uniform(0, half, n)
-            keep = rng.uniform(0, 3, n) < np.where((x >= 2e-6) & (x < 4e-6), 3.0, 1.0)
-            d.extend(x[keep])
-        d = np.asarray(d[:n])
-        top = rng.random(n) < 0.5
-        return np.where(top, W - d, d)
-
-    units = [draw(20) for _ in range(1500)]
+    units = [draw_peaked(rng, 20, 2e-6, 4e-6) for _ in range(1500)]
     r = near_wall_excess(units, 0.0, W, bins=10, n_boot=300, seed=4)
     assert r["peak_distance_m"] == pytest.approx(3.75e-6)
     assert r["excess_ratio"] == pytest.approx(2.2, abs=0.15)
@@ -272,21 +273,10 @@ def test_the_bootstrap_intervals_cover_the_true_value_at_about_their_rate():
     with 200 experiments of 400 platelets, 200 resamples: 0.92 (enrichment), 0.935 (excess,
     and the peak bin's concentration): the percentile bootstrap's usual slight undercoverage."""
     rng = np.random.default_rng(11)
-    half = W / 2
-
-    def draw(n):
-        d = []
-        while len(d) < n:
-            x = rng.uniform(0, half, n)
-            keep = rng.uniform(0, 3, n) < np.where((x >= 2.5e-6) & (x < 5e-6), 3.0, 1.0)
-            d.extend(x[keep])
-        d = np.asarray(d[:n])
-        return np.where(rng.random(n) < 0.5, W - d, d)
-
     M = 100
     cover_excess = cover_enrichment = 0
     for m in range(M):
-        units = [np.atleast_1d(v) for v in draw(300)]
+        units = [np.atleast_1d(v) for v in draw_peaked(rng, 300, 2.5e-6, 5e-6)]
         r = near_wall_excess(units, 0.0, W, bins=10, n_boot=100, seed=m)
         cover_excess += r["excess_ratio_ci"][0] <= 3.0 <= r["excess_ratio_ci"][1]
         e = near_wall_enrichment(units, 0.0, W, 5e-6, 0.0, n_boot=100, seed=m)
