@@ -46,10 +46,13 @@ def test_packing_marker_spacing_sets_the_placed_cells_markers_and_the_gap():
     has half the markers of the h/2 default (+-1), the red-cell count (from the h/2 outline)
     and, with the structured start, the centres and angles are those of the default (to
     0.02 um and 0.1 degrees: the slots differ by the outlines' nm-small extents), and two
-    cells' markers stay at least h apart whatever packing.gap says."""
+    cells' markers stay at least h apart whatever packing.gap says; the run is warned that
+    markers above h/2 may leak."""
     a = packed(hct=0.3, platelets=2, gap="0.25 um", packing={"arrangement": "structured"})
-    b = packed(hct=0.3, platelets=2, gap="0.25 um",
-               packing={"arrangement": "structured", "marker_spacing": 1.0})
+    from ibframe.errors import IbframeWarning
+    with pytest.warns(IbframeWarning, match="marker_spacing above h/2"):
+        b = packed(hct=0.3, platelets=2, gap="0.25 um",
+                   packing={"arrangement": "structured", "marker_spacing": 1.0})
     assert all(c.marker_spacing == 1.0 for c in b.scene.cells)
     assert [c.kind for c in a.scene.cells] == [c.kind for c in b.scene.cells]
     na, nb = np.diff(a.cells.offsets), np.diff(b.cells.offsets)
@@ -57,8 +60,9 @@ def test_packing_marker_spacing_sets_the_placed_cells_markers_and_the_gap():
     assert np.all(np.abs(na[rbc] - 2 * nb[rbc]) <= 2)
     assert _min_distance_between_cells(b, 40e-6) >= H * (1 - 1e-12)
     c = packed(hct=0.3, platelets=2, gap="0.5 um", packing={"arrangement": "structured"})
-    d = packed(hct=0.3, platelets=2, gap="0.5 um",
-               packing={"arrangement": "structured", "marker_spacing": 1.0})
+    with pytest.warns(IbframeWarning, match="marker_spacing above h/2"):
+        d = packed(hct=0.3, platelets=2, gap="0.5 um",
+                   packing={"arrangement": "structured", "marker_spacing": 1.0})
     # the same draws: the slots and jitter differ only by the outlines' extents (nm apart)
     np.testing.assert_allclose([x.center for x in c.scene.cells],
                                [x.center for x in d.scene.cells], rtol=0, atol=0.02e-6)
