@@ -239,7 +239,8 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
     centroids), "wall_shear_rate_bottom", "wall_shear_rate_top" (frames,) [1/s]
     (:func:`wall_shear_rates` of the x-averaged velocity; NaN without velocity frames),
     "mean_velocity" (frames,) [m/s] (the x-velocity averaged over the channel's nodes: the flow
-    rate per width; NaN without velocity frames), "width_m", "length_m"}. Raises ValueError for a run without cells or walls."""
+    rate per width; NaN without velocity frames), "width_m", "length_m"}. Raises ValueError for
+    a run without cells or walls."""
     import json
 
     from .io import open_for_reading
