@@ -176,7 +176,8 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
              "clear": _median_time(lambda: _kernels.probe_clear(buf), k)}
     record.stop()
     ib = sum(split[p] for p in IB_PHASES)
-    return {"case": "coupled", "solver": solver, "precision": str(f.dtype), "grid": [g.nx, g.interior.stop - g.interior.start],
+    return {"case": "coupled", "solver": solver, "precision": str(f.dtype),
+            "grid": [g.nx, g.interior.stop - g.interior.start],
             "cells": len(sim.scene.cells), "markers": st.n_markers,
             "threads": nthreads, "threads_requested": int(threads), "steps": steps,
             "blocks": len(per_block),
