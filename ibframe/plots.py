@@ -996,8 +996,9 @@ def plot_ensemble_series(result: dict, path) -> Path:
     plt = pyplot()
     path = Path(path)
     series = result["series"]
-    flow = [r for r in series if np.isfinite(np.asarray(r.get("mean_velocity", [np.nan]),
-                                                        dtype=float)).any()]
+    has_flow = [bool(np.isfinite(np.asarray(r.get("mean_velocity", [np.nan]),
+                                            dtype=float)).any()) for r in series]
+    flow = any(has_flow)
     fig, axs = plt.subplots(1, 4 if flow else 3, figsize=(16.0 if flow else 12.0, 3.8),
                             dpi=110)
     lo, hi = (v * 1e3 for v in result["window_s"])
@@ -1042,8 +1043,8 @@ def plot_ensemble_series(result: dict, path) -> Path:
     if flow:
         ax = axs[3]
         vx = ax.twinx()
-        for k, r in enumerate(series):
-            if r not in flow:
+        for k, (r, f) in enumerate(zip(series, has_flow)):
+            if not f:
                 continue
             t = np.asarray(r["t"]) * 1e3
             g = 0.5 * (np.asarray(r["wall_shear_rate_bottom"], dtype=float)
