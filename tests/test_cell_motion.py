@@ -39,6 +39,12 @@ def test_tank_treading_series_give_the_period_and_the_whole_period_mean():
     assert a["swing_deg"] == pytest.approx(8.0, abs=0.01)
     assert a["axis_ratio"] == pytest.approx(4.0, abs=1e-3)
     assert a["tumbling_period_s"] is None
+    # each averaged period on its own: length T, axis ratio 4, inclination 17 deg
+    pp = a["per_period"]
+    assert len(pp["period_s"]) == len(pp["inclination_deg"]) == 3
+    assert pp["period_s"] == pytest.approx([T] * 3, rel=1e-3)
+    assert pp["inclination_deg"] == pytest.approx([17.0] * 3, abs=0.01)
+    assert pp["axis_ratio"] == pytest.approx([4.0] * 3, abs=1e-3)
 
 
 def test_tumbling_series_give_the_half_turn_period():

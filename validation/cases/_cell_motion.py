@@ -188,7 +188,8 @@ def analyse(series: dict) -> dict:
     periods), axis_ratio (extents) and axis_ratio_moments, tank_treading_period_s,
     tumbling_period_s, periods_averaged, the averaging window [s], area_drift and
     perimeter_drift (largest |A/A0 - 1| and |P/P0 - 1| over the run), turned_deg (the axis's
-    clockwise turn)."""
+    clockwise turn), per_period (each averaged period's own length [s], axis ratio and
+    inclination [deg], in time order: their scatter is the noise of a one-period mean)."""
     t = series["t"]
     theta = np.unwrap(2 * series["inclination"]) / 2
     psi = np.unwrap(series["marker_angle"]) - theta
@@ -198,7 +199,7 @@ def analyse(series: dict) -> dict:
            "perimeter_drift": float(np.max(np.abs(P / P[0] - 1))),
            "turned_deg": math.degrees(turned), "tank_treading_period_s": None,
            "tumbling_period_s": None, "inclination_deg": None, "swing_deg": None,
-           "periods_averaged": 0, "window_s": None,
+           "periods_averaged": 0, "window_s": None, "per_period": None,
            "axis_ratio": float(series["axis_ratio"][-1]),
            "axis_ratio_moments": float(series["axis_ratio_moments"][-1]),
            "final_inclination_deg": math.degrees(float(series["inclination"][-1]))}
@@ -222,6 +223,16 @@ def analyse(series: dict) -> dict:
     m = (t >= first) & (t <= last)
     out["axis_ratio"] = _window_mean(t, series["axis_ratio"], first, last)
     out["axis_ratio_moments"] = _window_mean(t, series["axis_ratio_moments"], first, last)
+    # each whole period's own means: their scatter says how far one period's average can be
+    # trusted (the 2 % comparisons of rbc-stiffness need it below 2 %)
+    bounds = [first] + (after if after else [last])
+    out["per_period"] = {
+        "period_s": [b - a for a, b in zip(bounds[:-1], bounds[1:])],
+        "axis_ratio": [_window_mean(t, series["axis_ratio"], a, b)
+                       for a, b in zip(bounds[:-1], bounds[1:])],
+        "inclination_deg": ([math.degrees(_window_mean(t, theta, a, b))
+                             for a, b in zip(bounds[:-1], bounds[1:])]
+                            if out["regime"] == "tank-treading" else None)}
     if out["regime"] == "tank-treading":
         out["tank_treading_period_s"] = period
         out["inclination_deg"] = math.degrees(_window_mean(t, theta, first, last))

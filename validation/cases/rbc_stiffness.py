@@ -140,7 +140,7 @@ _KEEP = ("regime", "inclination_deg", "swing_deg", "axis_ratio", "axis_ratio_mom
          "tank_treading_period_s", "tumbling_period_s", "periods_averaged", "area_drift",
          "perimeter_drift", "dt_s", "dt_rule", "steps", "t_end_s", "wall_seconds",
          "simulated_ms_per_wall_hour", "n_markers", "marker_spacing", "h_m", "moduli",
-         "shear_rate_measured_1_s", "warnings", "turned_deg")
+         "shear_rate_measured_1_s", "warnings", "turned_deg", "per_period", "series")
 
 
 def _one(o: Options, K: float, spacing: float, stability: bool, kept: RunRows) -> dict:
@@ -176,6 +176,18 @@ def check(o: Options) -> None:
         rs.check(_shear_options(o, o.spacing_modulus, sp))
 
 
+def _scatter(x: dict) -> str:
+    """'; one period's scatter ...': the standard deviation of the single periods' means
+    relative to their mean (inclination, axis ratio), where two or more periods were averaged."""
+    pp = x.get("per_period") or {}
+    if len(pp.get("period_s") or []) < 2 or not pp.get("inclination_deg"):
+        return ""
+    rel = [float(np.std(pp[k], ddof=1) / abs(np.mean(pp[k])))
+           for k in ("inclination_deg", "axis_ratio", "period_s")]
+    return ("; one period's scatter: inclination {:.2g} %, axis ratio {:.2g} %, period {:.2g} %"
+            .format(*(100 * v for v in rel)))
+
+
 def summary(r: dict) -> list[str]:
     lines = [f"  {r['solver']}, {r['points']} points, walls {r.get('confinement', 5.0):g} "
              f"diameters apart, {r['shear_rate_1_s']:g} 1/s:"]
@@ -187,6 +199,7 @@ def summary(r: dict) -> list[str]:
             f"perimeter strain max {100 * x['perimeter_drift']:.3g} %; vs stiffest: "
             + ", ".join(f"{k.split('_')[0]} {100 * v:+.2f} %" if v is not None else f"{k} -"
                         for k, v in rel.items())
+            + _scatter(x)
             + (f"; stable dt {st['dt_max_s']:.3g} s (estimate {st['estimate_s']:.3g})"
                if st else "") + f"; run dt {x['dt_s']:.3g} s, {x['wall_seconds']:.0f} s wall")
     lines.append(f"  softest K within {100 * r['tolerance']:g} % of the stiffest: "
