@@ -57,3 +57,19 @@ def test_whole_blood_bench_gives_each_combination_its_dt_and_rate():
             x["dt_s"] * 1e3 * 3600 / x["seconds_per_step"], rel=1e-12)
         assert x["guard_fraction"] > 0 and x["frame_fraction"] > 0
         assert x["checkpoint_seconds"] > 0
+
+
+def test_whole_blood_bench_runs_the_lbm_in_each_precision_asked_and_the_fft_in_float64():
+    """--precisions float64,float32 with both solvers (40 across, 10 % hematocrit, reduced):
+    three rows, the LBM's in float64 and float32 (the solver's storage dtype, read back), the FFT
+    solver's in float64 only; the precision does not change the dt (the same packed scene and
+    membrane limit: equal to 1e-12)."""
+    from validation.bench import whole_blood as wb
+    r = wb.run(wb.Options(solvers=("lbm", "fftns"), resolutions=(40,), presets=("reduced",),
+                          precisions=("float64", "float32"), hematocrit=0.1, steps=1,
+                          blocks=1, threads=1))
+    got = [(x["solver"], x["precision"]) for x in r["rows"]]
+    assert got == [("lbm", "float64"), ("lbm", "float32"), ("fftns", "float64")]
+    f64, f32 = r["rows"][:2]
+    assert f32["dt_s"] == pytest.approx(f64["dt_s"], rel=1e-12)
+    assert f32["markers"] == f64["markers"]

@@ -2,7 +2,7 @@
 Fogelson 2010, section 4.2: 50 x 100 um, 1100 1/s, red cells packed to the hematocrit, 12
 platelets of 2.38 um) for each solver, grid and red-cell stiffness preset, in one run.
 
-For each combination: the dt a run would use and why (0.7 of the stiffest membrane's explicit-IB
+For each combination (the LBM's also in each storage precision asked for): the dt a run would use and why (0.7 of the stiffest membrane's explicit-IB
 limit c sqrt(rho h^3 / E), capped by the LBM at the seed's tau or the FFT solver's Courant number
 at the centreline speed: ``validation.cases._cell_motion.capped_dt``), the seconds per step
 (median over blocks, after a warm-up), and so the simulated milliseconds per wall-clock hour;
@@ -37,6 +37,9 @@ class Options:
     h = 1/7 um, h = 1/3 um, and the quick preset's h = 0.5 um)."""
     presets: Choices("seed", "reduced") = ("seed", "reduced")
     """Red-cell stiffness presets, e.g. seed,reduced (the default)."""
+    precisions: Choices("float64", "float32") = ("float64",)
+    """The LBM's storage precisions (``lbm.precision``, also that of its IB force and velocity
+    grids), e.g. float64,float32; the FFT solver runs float64 only. Default float64."""
     hematocrit: Real(ge=0, lt=0.6) = 0.4
     """Red-cell area fraction. Default 0.4."""
     steps: Integer(ge=1) = 20
@@ -47,9 +50,11 @@ class Options:
     """Threads (0: automatic). Default 0."""
 
 
-def scene(solver: str, n: int, preset: str, hematocrit: float, dt: float, threads: int) -> dict:
+def scene(solver: str, n: int, preset: str, hematocrit: float, dt: float, threads: int,
+          precision: str = "float64") -> dict:
     h = WIDTH / n
-    return {"name": "bench_whole_blood", "solver": solver, "seed": 1,
+    extra = {"lbm": {"precision": precision}} if solver == "lbm" else {}
+    return {**extra, "name": "bench_whole_blood", "solver": solver, "seed": 1,
             "domain": {"length": f"{round(LENGTH / h) * h!r} m", "width": f"{WIDTH!r} m",
                        "h": f"{h!r} m"},
             "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
@@ -74,7 +79,7 @@ def _median(fn, k: int, blocks: int) -> float:
 
 
 def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks: int,
-        threads: int) -> dict:
+        threads: int, precision: str = "float64") -> dict:
     """One combination (module docstring)."""
     from ibframe.errors import IbframeWarning
     from ibframe.scene import load_scene, scene_to_dict
@@ -82,7 +87,8 @@ def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks:
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)
-        probe = build(load_scene(scene(solver, n, preset, hematocrit, 1e-9, threads)))
+        probe = build(load_scene(scene(solver, n, preset, hematocrit, 1e-9, threads,
+                                       precision)))
     pack_build = time.perf_counter() - t0
     raw = scene_to_dict(probe.scene)             # the packed cells, reused
     h = WIDTH / n
@@ -108,7 +114,9 @@ def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks:
         ck = _median(lambda: sim.checkpoint(d), 1, 1)
     steps_per_frame = FRAME_INTERVAL / dt
     gi = sim.scene.ib.guard_interval
-    return {"solver": solver, "n_across": n, "h_m": h, "preset": preset,
+    used = getattr(S, "dtype", None)
+    return {"solver": solver, "precision": str(used) if used is not None else "float64",
+            "n_across": n, "h_m": h, "preset": preset,
             "red_cells": sum(c.kind == "rbc" for c in sim.scene.cells),
             "platelets": sum(c.kind == "platelet" for c in sim.scene.cells),
             "markers": int(sim.structures.n_markers), "dt_s": dt, "dt_rule": why,
@@ -127,8 +135,9 @@ def run(o: Options) -> dict:
     used = auto_threads(int(o.threads))
     record = LoadRecord()
     record.start()
-    rows = [one(s, n, p, o.hematocrit, o.steps, o.blocks, used)
-            for s in o.solvers for n in o.resolutions for p in o.presets]
+    rows = [one(s, n, p, o.hematocrit, o.steps, o.blocks, used, f)
+            for s in o.solvers for n in o.resolutions for p in o.presets
+            for f in (o.precisions if s == "lbm" else ("float64",))]
     record.stop()
     return {"case": "whole-blood", "hematocrit": o.hematocrit, "threads": used,
             "frame_interval_s": FRAME_INTERVAL, "rows": rows, **record.fields()}
