@@ -99,3 +99,45 @@ def test_jeffery_angle_matches_its_ode(theta0):
                     atol=1e-12)
     closed = [jeffery_angle(theta0, t, a, b, g) for t in ts]
     assert np.max(np.abs(np.asarray(closed) - sol.y[0])) < 1e-7
+
+
+def test_the_stiffness_figure_draws_each_periods_scatter_and_the_series(tmp_path):
+    """plot_rbc_stiffness: a run with per-period means gets error bars of their standard
+    deviation (inclination 10 and 12 deg: 1.414 deg), and runs carrying their series get a sixth
+    panel, the inclination in degrees against t in ms (unwrapped); without series, five."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.figure
+    from validation.plots import plot_rbc_stiffness
+
+    def run(K, series):
+        r = {"K_over_G": K / 0.006, "inclination_deg": 11.0, "axis_ratio": 4.0,
+             "tank_treading_period_s": 0.03, "perimeter_drift": 1e-3, "dt_s": 1e-8,
+             "per_period": {"inclination_deg": [10.0, 12.0], "axis_ratio": [4.0, 4.0],
+                            "period_s": [0.03, 0.03]}}
+        if series:
+            r["series"] = {"t": [0.0, 1e-3, 2e-3], "inclination": [0.1, 0.2, 0.3]}
+        return r
+    result = {"runs": [run(4.0, True), run(20.0, True)], "solver": "lbm", "points": 26,
+              "shear_rate_1_s": 1200.0}
+    seen = {}
+    orig = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *a, **k):
+        seen["axes"] = fig.axes
+        return orig(fig, *a, **k)
+    matplotlib.figure.Figure.savefig = keep
+    try:
+        plot_rbc_stiffness(result, tmp_path / "a.png")
+        axs = seen["axes"]
+        assert len(axs) == 6
+        bars = axs[0].collections[-1].get_segments()[0]        # first run's error bar
+        assert abs(bars[1][1] - bars[0][1]) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
+        assert np.allclose(axs[5].lines[0].get_xdata(), [0.0, 1.0, 2.0])
+        assert np.allclose(axs[5].lines[0].get_ydata(), np.degrees([0.1, 0.2, 0.3]))
+        for r in result["runs"]:
+            del r["series"]
+        plot_rbc_stiffness(result, tmp_path / "b.png")
+        assert len(seen["axes"]) == 5
+    finally:
+        matplotlib.figure.Figure.savefig = orig

@@ -211,22 +211,36 @@ def plot_kernel_mobility(result: dict, path) -> Path:
 def plot_rbc_stiffness(result: dict, path) -> Path:
     """The single red cell against K/G (the case rbc-stiffness): inclination, axis ratio,
     tank-treading period and the largest perimeter strain, each with the stiffest run's value
-    +-2 % shaded, and the largest stable dt (measured and estimated) against K/G."""
+    +-2 % shaded and, where a run averaged two periods or more, the single periods' scatter as
+    bars; the largest stable dt (measured and estimated) against K/G; and, when the runs carry
+    their series, the inclination against time."""
     plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     runs = sorted(result["runs"], key=lambda r: r["K_over_G"])
     x = np.array([r["K_over_G"] for r in runs])
-    fig, axs = plt.subplots(1, 5, figsize=(16.0, 3.4), dpi=110)
+    with_series = [r for r in runs if r.get("series")]
+    fig, axs = plt.subplots(1, 6 if with_series else 5,
+                            figsize=(19.0 if with_series else 16.0, 3.4), dpi=110)
     panels = (("inclination_deg", "inclination [°]", 1.0),
               ("axis_ratio", "axis ratio (extents)", 1.0),
               ("tank_treading_period_s", "TT period [ms]", 1e3),
               ("perimeter_drift", "largest perimeter strain [%]", 100.0))
+    per_period_key = {"inclination_deg": "inclination_deg", "axis_ratio": "axis_ratio",
+                      "tank_treading_period_s": "period_s"}
     stiff = max(runs, key=lambda r: r["K_over_G"])
     tol = result.get("tolerance", 0.02)
     for ax, (key, label, scale) in zip(axs, panels):
         y = np.array([np.nan if r[key] is None else r[key] * scale for r in runs])
         ax.semilogx(x, y, "o-")
+        # the single periods' scatter (standard deviation of their means) where a run has two
+        err = []
+        for r in runs:
+            v = (r.get("per_period") or {}).get(per_period_key.get(key, ""))
+            err.append(float(np.std(v, ddof=1)) * scale if v and len(v) > 1 else np.nan)
+        if np.isfinite(err).any():
+            ax.errorbar(x, y, yerr=np.nan_to_num(err), fmt="none", ecolor="k", lw=0.8,
+                        capsize=2)
         if key != "perimeter_drift" and stiff[key] is not None:
             v = stiff[key] * scale
             ax.axhspan(v * (1 - tol), v * (1 + tol), color="tab:green", alpha=0.15, lw=0)
@@ -246,9 +260,19 @@ def plot_rbc_stiffness(result: dict, path) -> Path:
     ax.set_ylabel("dt [s]")
     ax.legend(frameon=False, fontsize=7)
     ax.grid(alpha=0.3, which="both")
+    if with_series:
+        ax = axs[5]
+        for r in with_series:
+            t = np.asarray(r["series"]["t"]) * 1e3
+            th = np.degrees(np.unwrap(2 * np.asarray(r["series"]["inclination"])) / 2)
+            ax.plot(t, th, lw=0.7, label=f"K/G {r['K_over_G']:.3g}")
+        ax.set_xlabel("t [ms]")
+        ax.set_ylabel("inclination [°]")
+        ax.legend(frameon=False, fontsize=7)
+        ax.grid(alpha=0.3)
     fig.suptitle(f"rbc-stiffness ({result['solver']}, {result['points']} points, "
-                 f"{result['shear_rate_1_s']:g} 1/s): shaded, the stiffest run ±{100 * tol:g} %",
-                 fontsize=9)
+                 f"{result['shear_rate_1_s']:g} 1/s): shaded, the stiffest run ±{100 * tol:g} %"
+                 "; bars, one period's scatter", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
