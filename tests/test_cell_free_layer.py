@@ -69,12 +69,10 @@ def test_the_coarsest_grid_within_half_a_micron_of_the_finest():
     assert cf.coarsest_within(rows, "mean_velocity_m_s", 0.1, relative=True) is None
 
 
-def test_the_figure_draws_the_recorded_wall_shear_rate(tmp_path):
+def test_the_figure_draws_the_recorded_wall_shear_rate(tmp_path, saved_axes):
     """Rows that recorded the flow get a third panel, the mean velocity in mm/s, and a fourth
     whose curves are the mean of both walls' wall shear rates, sample by sample; older rows
     without them keep the two-panel figure."""
-    import matplotlib
-    matplotlib.use("Agg")
     from validation.plots import plot_cell_free_layer
     t = [0.0, 1e-3, 2e-3]
     g = [[1100.0, 1000.0], [900.0, 700.0], [600.0, 500.0]]
@@ -83,23 +81,13 @@ def test_the_figure_draws_the_recorded_wall_shear_rate(tmp_path):
                       "mean_velocity_m_s": [9e-3, 3e-3, 1e-3]}}
     result = {"runs": [run], "window_s": [1e-3, 2e-3], "solver": "lbm", "hematocrit": 0.4,
               "red_cells": 70, "preset": "reduced"}
-    seen = {}
-    import matplotlib.figure
-    orig = matplotlib.figure.Figure.savefig
-
-    def keep(fig, *a, **k):
-        seen["axes"] = fig.axes
-        return orig(fig, *a, **k)
-    matplotlib.figure.Figure.savefig = keep
-    try:
-        plot_cell_free_layer(result, tmp_path / "a.png")
-        assert len(seen["axes"]) == 4
-        assert np.allclose(seen["axes"][2].lines[0].get_ydata(), [9.0, 3.0, 1.0], rtol=1e-12)
-        y = seen["axes"][3].lines[0].get_ydata()
-        assert np.allclose(y, [1050.0, 800.0, 550.0], rtol=1e-12)
-        del run["series"]["wall_shear_rate_1_s"]
-        plot_cell_free_layer(result, tmp_path / "b.png")
-        assert len(seen["axes"]) == 2
-    finally:
-        matplotlib.figure.Figure.savefig = orig
+    seen = saved_axes
+    plot_cell_free_layer(result, tmp_path / "a.png")
+    assert len(seen["axes"]) == 4
+    assert np.allclose(seen["axes"][2].lines[0].get_ydata(), [9.0, 3.0, 1.0], rtol=1e-12)
+    y = seen["axes"][3].lines[0].get_ydata()
+    assert np.allclose(y, [1050.0, 800.0, 550.0], rtol=1e-12)
+    del run["series"]["wall_shear_rate_1_s"]
+    plot_cell_free_layer(result, tmp_path / "b.png")
+    assert len(seen["axes"]) == 2
     assert (tmp_path / "a.png").stat().st_size > 0 and (tmp_path / "b.png").stat().st_size > 0

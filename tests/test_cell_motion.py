@@ -101,13 +101,10 @@ def test_jeffery_angle_matches_its_ode(theta0):
     assert np.max(np.abs(np.asarray(closed) - sol.y[0])) < 1e-7
 
 
-def test_the_stiffness_figure_draws_each_periods_scatter_and_the_series(tmp_path):
+def test_the_stiffness_figure_draws_each_periods_scatter_and_the_series(tmp_path, saved_axes):
     """plot_rbc_stiffness: a run with per-period means gets error bars of their standard
     deviation (inclination 10 and 12 deg: 1.414 deg), and runs carrying their series get a sixth
     panel, the inclination in degrees against t in ms (unwrapped); without series, five."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.figure
     from validation.plots import plot_rbc_stiffness
 
     def run(K, series):
@@ -120,24 +117,15 @@ def test_the_stiffness_figure_draws_each_periods_scatter_and_the_series(tmp_path
         return r
     result = {"runs": [run(4.0, True), run(20.0, True)], "solver": "lbm", "points": 26,
               "shear_rate_1_s": 1200.0}
-    seen = {}
-    orig = matplotlib.figure.Figure.savefig
-
-    def keep(fig, *a, **k):
-        seen["axes"] = fig.axes
-        return orig(fig, *a, **k)
-    matplotlib.figure.Figure.savefig = keep
-    try:
-        plot_rbc_stiffness(result, tmp_path / "a.png")
-        axs = seen["axes"]
-        assert len(axs) == 6
-        bars = axs[0].collections[-1].get_segments()[0]        # first run's error bar
-        assert abs(bars[1][1] - bars[0][1]) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
-        assert np.allclose(axs[5].lines[0].get_xdata(), [0.0, 1.0, 2.0])
-        assert np.allclose(axs[5].lines[0].get_ydata(), np.degrees([0.1, 0.2, 0.3]))
-        for r in result["runs"]:
-            del r["series"]
-        plot_rbc_stiffness(result, tmp_path / "b.png")
-        assert len(seen["axes"]) == 5
-    finally:
-        matplotlib.figure.Figure.savefig = orig
+    seen = saved_axes
+    plot_rbc_stiffness(result, tmp_path / "a.png")
+    axs = seen["axes"]
+    assert len(axs) == 6
+    bars = axs[0].collections[-1].get_segments()[0]        # first run's error bar
+    assert abs(bars[1][1] - bars[0][1]) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
+    assert np.allclose(axs[5].lines[0].get_xdata(), [0.0, 1.0, 2.0])
+    assert np.allclose(axs[5].lines[0].get_ydata(), np.degrees([0.1, 0.2, 0.3]))
+    for r in result["runs"]:
+        del r["series"]
+    plot_rbc_stiffness(result, tmp_path / "b.png")
+    assert len(seen["axes"]) == 5
