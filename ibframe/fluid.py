@@ -118,6 +118,27 @@ class FluidSolver(abc.ABC):
         """Simulated time [s] of the field returned by :meth:`velocity`."""
         return self.t
 
+    # -- the linear response (implicit IB schemes) -----------------------------------------
+    @classmethod
+    def linear_in_force(cls, options) -> bool:
+        """Whether, with the solver options ``options`` (``scene.solver_options``), one step's
+        velocity is an affine function of the IB force it is given, so that an implicit IB scheme
+        can apply the step's response inside a Krylov loop (:meth:`preview_velocity`,
+        :meth:`force_response`). Default False."""
+        return False
+
+    def preview_velocity(self, force: "np.ndarray | None") -> np.ndarray:
+        """The velocity (2, ny_ib, nx) [m/s] that :meth:`step` under ``force`` [N/m^3] would
+        give, without changing the state (a buffer valid until the next call). Only solvers that
+        are :meth:`linear_in_force` implement it."""
+        raise NotImplementedError(f"{type(self).__name__} has no linear one-step response")
+
+    def force_response(self, force: np.ndarray) -> np.ndarray:
+        """The linear part of one step: ``preview_velocity(f0 + force) - preview_velocity(f0)``
+        (2, ny_ib, nx) [m/s] for any f0, without changing the state (a buffer valid until the
+        next call). Only solvers that are :meth:`linear_in_force` implement it."""
+        raise NotImplementedError(f"{type(self).__name__} has no linear one-step response")
+
     @abc.abstractmethod
     def fields(self) -> dict[str, np.ndarray]:
         """Eulerian fields at the current time :attr:`t`, in SI units, physical rows only.

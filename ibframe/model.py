@@ -92,6 +92,8 @@ class Model:
             wall_cls = get_structure("tethered_wall")
             self.structures.add([wall_cls.from_spec(**spec) for spec in wall_specs])
         self.scheme = get_scheme(scene.ib.scheme)
+        if hasattr(self.scheme, "configure"):
+            self.scheme.configure(scene)
         for w in self.warnings:
             _warnings.warn(w, IbframeWarning, stacklevel=3)
         f0 = None

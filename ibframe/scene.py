@@ -209,8 +209,15 @@ class IBOptions:
     limit with stiff membranes is 0.3x the others')."""
     scheme: Annotated[str, BeforeValidator(lambda v: _SCHEME_ALIASES.get(v, v))] = "explicit"
     """IB time scheme, by registry name: 'explicit' (Crowl & Fogelson 2010, section 2.3: forces
-    at X^n, spread, fluid step, interpolate, move) or 'midpoint' (second order: forces at the
-    half-step position, midpoint velocity). 'seed', its former name, is read as 'explicit'."""
+    at X^n, spread, fluid step, interpolate, move), 'midpoint' (second order: forces at the
+    half-step position, midpoint velocity) or 'implicit' (backward Euler markers with the forces
+    linearised, solved by GMRES on the fluid's linear response: stiff membranes at large dt; the
+    FFT solver in Stokes mode). 'seed', its former name, is read as 'explicit'."""
+    krylov_tolerance: Number(gt=0, lt=1) = 1e-8
+    """ib.scheme = 'implicit': relative residual at which GMRES stops."""
+    krylov_max_iterations: Number(ge=1, integer=True) = 100
+    """ib.scheme = 'implicit': most GMRES iterations per step (a step that needs more stops the
+    run with an error)."""
     max_stretch: Number(gt=1) = 3.0
     """Blow-up guard: stop when a membrane edge is stretched past this ratio."""
     guard_interval: Number(ge=1, integer=True) = 50
@@ -825,6 +832,19 @@ def _check_registries(scene: Scene) -> None:
     if scene.ib.scheme not in available_schemes():
         raise SceneError(f"ib.scheme = {scene.ib.scheme!r}: unknown IB time scheme (available: "
                          f"{', '.join(available_schemes())})")
+    from .registry import get_solver
+    from .stepping import scheme_class
+    if getattr(scheme_class(scene.ib.scheme), "needs_linear_fluid", False) \
+            and not get_solver(scene.solver).linear_in_force(scene.solver_options):
+        raise SceneError(f"ib.scheme = {scene.ib.scheme!r}: needs a fluid step that is linear in "
+                         f"the force, which solver = {scene.solver!r} with these options does not "
+                         "have; use solver = 'fftns' with fftns.advection = false (Stokes flow)")
+    defaults = IBOptions()
+    for key in ("krylov_tolerance", "krylov_max_iterations"):
+        if getattr(scene.ib, key) != getattr(defaults, key) \
+                and not getattr(scheme_class(scene.ib.scheme), "needs_linear_fluid", False):
+            raise SceneError(f"ib.{key}: used only with ib.scheme = 'implicit' (it is "
+                             f"{scene.ib.scheme!r}); remove the key or change ib.scheme")
 
 
 def _to_plain(obj, hint=None):

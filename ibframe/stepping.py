@@ -21,6 +21,11 @@ def get_scheme(name: str):
     return _SCHEMES[name]()
 
 
+def scheme_class(name: str) -> type:
+    """The class registered under ``name`` (KeyError if none)."""
+    return _SCHEMES[name]
+
+
 def available_schemes() -> list[str]:
     """Names of the registered IB time schemes, in registration order."""
     return list(_SCHEMES)
@@ -115,3 +120,125 @@ class MidpointScheme:
         U = coupling.interpolate(un, Xh, stencil=st)
         structures.U = U
         structures.X = coupling.advance(X, U, dt, out=_own(X))
+
+
+@register_scheme("implicit")
+class LinearlyImplicitScheme:
+    """A linearly implicit IB step: backward Euler in the markers, the structure forces
+    linearised about X^n, the spreading and interpolation operators lagged at X^n (the
+    semi-implicit discretisations of Newren, Fogelson, Guy & Kirby 2007, J. Comput. Phys. 222,
+    and 2008, CMAME 197; the lagged-operator, linearised-force form of Ceniceros, Fisher & Roma
+    2009, J. Comput. Phys. 228)::
+
+        X^{n+1} = X^n + dt S*(X^n) u^{n+1}
+        u^{n+1} = u_0 + L S(X^n) [F^n + J (X^{n+1} - X^n)]
+
+    with u_0 the step's velocity without IB force, L the linear response of one fluid step to a
+    force density (:meth:`ibframe.fluid.FluidSolver.force_response`: for the FFT solver in Stokes
+    mode dt A P / rho, one forward and one inverse FFT), S / S* spreading / interpolation
+    (Crowl & Fogelson 2010, eq. 8 / 9), F^n = F(X^n, t^n) and J = dF/dX at X^n. The displacement
+    d = X^{n+1} - X^n then solves
+
+        (I - dt S* L S J) d = d_e,        d_e = dt S*(u_0 + L S F^n),
+
+    where d_e is the explicit step's displacement (:meth:`FluidSolver.preview_velocity`). J v is
+    a central difference of the forces, (F(X + e v) - F(X - e v)) / (2 e), the markers moved by
+    at most ``JACOBIAN_STEP`` h. The system (2N unknowns) is solved matrix-free by GMRES
+    (scipy.sparse.linalg.gmres, started from d_e, relative tolerance ``ib.krylov_tolerance``,
+    at most ``ib.krylov_max_iterations`` iterations); each application costs two force
+    evaluations, one spread, one fluid response and one interpolation. The fluid step is then
+    taken under S(X^n)[F^n + J d], so the markers, moved with the interpolated velocity, move by
+    d (to the Krylov tolerance). For a force that is the gradient of an elastic energy the
+    linearised backward Euler step damps every mode the explicit one amplifies: the stiff
+    membrane's dt limit goes away (the accuracy in dt remains first order).
+
+    The scheme needs a fluid step that is affine in the force
+    (:meth:`FluidSolver.linear_in_force`): the FFT solver with ``fftns.advection = false``.
+    Per-step costs are kept: :attr:`last_iterations`, :attr:`applications` (all steps),
+    :attr:`last_residual` (the true relative residual ||d_e - A d|| / ||d_e|| of the last
+    step, one more application, checked against the tolerance).
+    """
+    description = ("linearly implicit IB step (backward Euler markers, forces linearised at X^n; "
+                   "Newren et al. 2007, Ceniceros et al. 2009): GMRES on the fluid's linear "
+                   "response, for stiff membranes at large dt (FFT solver in Stokes mode)")
+    #: the Jacobian's finite-difference step: the largest marker displacement [units of h]
+    JACOBIAN_STEP = 1e-4
+    #: the scheme needs a fluid step affine in the force (checked when the scene is loaded)
+    needs_linear_fluid = True
+
+    def __init__(self):
+        self.tolerance = 1e-8
+        self.max_iterations = 100
+        self.last_iterations = 0
+        self.last_residual = 0.0
+        self.applications = 0
+        self.steps = 0
+
+    def configure(self, scene) -> None:
+        """Take the Krylov settings from ``scene.ib``."""
+        self.tolerance = float(scene.ib.krylov_tolerance)
+        self.max_iterations = int(scene.ib.krylov_max_iterations)
+
+    def step(self, solver, coupling, structures) -> None:
+        import numpy as np
+        from scipy.sparse.linalg import LinearOperator, gmres
+
+        from .errors import SimulationError
+
+        if structures is None or structures.n_markers == 0:
+            solver.step(None, want_velocity=False)
+            return
+        dt, t = solver.dt, solver.t
+        X = structures.X
+        n = X.size
+        st = coupling.stencil(X)
+        F0 = structures.forces(X, t).copy()
+        h_step = self.JACOBIAN_STEP * coupling.grid.h
+
+        def jv(v):
+            m = float(np.max(np.abs(v)))
+            if m == 0.0:
+                return np.zeros_like(v)
+            e = h_step / m
+            Fp = structures.forces(X + e * v, t).copy()
+            return (Fp - structures.forces(X - e * v, t)) / (2.0 * e)
+
+        def apply(flat):
+            self.applications += 1
+            v = flat.reshape(X.shape)
+            g = coupling.spread(X, jv(v), stencil=st)
+            r = coupling.interpolate(solver.force_response(g), X, stencil=st)
+            return (v - dt * r).ravel()
+
+        f0 = coupling.spread(X, F0, stencil=st)
+        b = (dt * coupling.interpolate(solver.preview_velocity(f0), X, stencil=st)).ravel()
+        bnorm = float(np.linalg.norm(b))
+        if bnorm == 0.0:
+            d = np.zeros(n)
+            self.last_iterations, self.last_residual = 0, 0.0
+        else:
+            count = [0]
+
+            def tick(_):
+                count[0] += 1
+            op = LinearOperator((n, n), matvec=apply, dtype=np.float64)
+            restart = min(self.max_iterations, 50)
+            # scipy counts restart cycles in maxiter: at most max_iterations inner iterations
+            d, info = gmres(op, b, x0=b.copy(), rtol=self.tolerance, atol=0.0, restart=restart,
+                            maxiter=-(-self.max_iterations // restart), callback=tick,
+                            callback_type="pr_norm")
+            self.last_iterations = count[0]
+            self.last_residual = float(np.linalg.norm(b - apply(d))) / bnorm
+            if info != 0 or not np.all(np.isfinite(d)):
+                raise SimulationError(
+                    f"implicit IB step: GMRES did not reach ib.krylov_tolerance = "
+                    f"{self.tolerance:.3g} in {self.last_iterations} iterations (relative residual "
+                    f"{self.last_residual:.3g}); raise ib.krylov_max_iterations or reduce time.dt")
+        D = d.reshape(X.shape)
+        G = F0 + jv(D)
+        f = coupling.spread(X, G, stencil=st)
+        solver.step(f, want_velocity=True)
+        U = coupling.interpolate(solver.velocity(), X, stencil=st)
+        structures.U = U
+        structures.X = coupling.advance(X, U, dt, out=_own(X))
+        self.steps += 1

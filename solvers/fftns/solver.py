@@ -285,6 +285,43 @@ class FFTNSSolver(FluidSolver):
         self.step_count += 1
         self.t = self.step_count * dt
 
+    # -- the linear response (implicit IB schemes) -----------------------------------------
+    @classmethod
+    def linear_in_force(cls, options) -> bool:
+        """Stokes mode (``fftns.advection = false``): the step u^{n+1} = B u^n + dt A P(f / rho +
+        b) is affine in the force f."""
+        return not options.advection
+
+    def _stokes_hat(self, uh, force, bh, out_hat):
+        c = self.config
+        has_f = force is not None
+        fh = self.fft.forward(force) if has_f else self._fh
+        _kernels.spectral_update(uh, fh, has_f, 1.0 / c.rho, bh, self._ah, 0, self._sx, self._sy,
+                                 self._inv_s2, self._A, self._B, c.dt, 0, out_hat)
+        return self.fft.inverse(out_hat)
+
+    def preview_velocity(self, force):
+        """u^{n+1} = B u^n + dt A P(f / rho + b) of the Stokes step under ``force`` (2, ny_box,
+        nx) [N/m^3] or None, the state left as it is: one forward and one inverse FFT. A buffer,
+        valid until the next FFT."""
+        self._require_stokes()
+        return self._stokes_hat(self._uh, force, self._body_hat, self._preview_hat)
+
+    def force_response(self, force):
+        """dt A P(f / rho) (inverse FFT): the velocity one Stokes step makes from ``force``
+        (2, ny_box, nx) [N/m^3] alone, the state left as it is; one forward and one inverse FFT.
+        A buffer, valid until the next FFT."""
+        self._require_stokes()
+        return self._stokes_hat(self._zero_hat, force, self._zero_hat, self._preview_hat)
+
+    def _require_stokes(self):
+        if self.config.advection:
+            raise NotImplementedError("the FFT solver's step is linear in the force only in "
+                                      "Stokes mode (fftns.advection = false)")
+        if not hasattr(self, "_zero_hat"):
+            self._zero_hat = np.zeros_like(self._uh)
+            self._preview_hat = np.zeros_like(self._uh)
+
     def state(self) -> dict:
         return {"_u": self._u.copy(), "_uh": self._uh.copy(), "t": self.t,
                 "step_count": self.step_count}

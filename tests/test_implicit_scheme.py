@@ -1,0 +1,122 @@
+"""The linearly implicit IB scheme (ibframe.stepping.LinearlyImplicitScheme) and the fluid
+solver's linear response it runs on: the FFT solver's preview and response against its own step,
+the implicit step against the explicit one where both are stable (first order in dt apart),
+a stiff red cell that the explicit step blows up at a dt the implicit one runs, the Krylov
+residual, and the scenes that cannot run it."""
+import warnings
+
+import numpy as np
+import pytest
+
+from ibframe.errors import IbframeWarning, SceneError, SimulationError
+from ibframe.scene import load_scene
+from ibframe.simulation import build
+from validation.cases.ellipse_relaxation import relax_scene
+from validation.cases.stiff_membrane import stiff_scene
+
+
+def _build(raw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IbframeWarning)
+        return build(load_scene(raw))
+
+
+def _stokes(raw):
+    raw = dict(raw)
+    raw["fftns"] = {"advection": False}
+    return raw
+
+
+def test_the_fft_solvers_preview_and_response_are_its_step_and_leave_the_state():
+    """Stokes mode, a random force on a 20 x 20 periodic box with a body force: the preview is
+    the velocity step(f) gives (1e-12 of its size), the response is linear, preview(f + g) -
+    preview(f) = response(g) (1e-12), and neither changes the state."""
+    raw = _stokes(relax_scene("fftns", "explicit", 0.5e-6, 1e-6, 1e-5))
+    raw["flow"] = {"drive": "body_force", "body_force": ["2e4 N/m^3", "0 N/m^3"]}
+    S = _build(raw).solver
+    rng = np.random.default_rng(3)
+    f = rng.normal(size=(2,) + S.ib_grid.shape) * 1e5
+    g = rng.normal(size=f.shape) * 1e5
+    u0 = S.velocity().copy()
+    pf = S.preview_velocity(f).copy()
+    pfg = S.preview_velocity(f + g).copy()
+    rg = S.force_response(g).copy()
+    assert np.array_equal(S.velocity(), u0)
+    scale = np.abs(pf).max()
+    assert np.abs(pfg - pf - rg).max() <= 1e-12 * scale
+    S.step(f)
+    assert np.abs(S.velocity() - pf).max() <= 1e-12 * scale
+
+
+def _relax(scheme, dt, steps):
+    sim = _build(_stokes(relax_scene("fftns", scheme, 0.5e-6, dt, steps * dt)))
+    X0 = sim.structures.X.copy()
+    sim.model.step(steps)
+    return X0, sim.structures.X.copy(), sim
+
+
+def test_the_implicit_step_approaches_the_explicit_one_at_first_order_in_dt():
+    """The relaxing ellipse (20 x 20 box, Crowl & Fogelson's platelet membrane, Stokes), 0.3 ms
+    at dt = 1 us and 0.25 us (the explicit limit is about 6 us here): the schemes' markers
+    differ by less than 0.5 % of the markers' largest displacement (0.5 um) at 1 us (measured
+    0.196 %), and the difference falls with dt at an observed order between 0.9 and 1.1
+    (measured 0.999: both schemes are first order, with different error constants)."""
+    diffs = []
+    for dt, steps in ((1e-6, 300), (0.25e-6, 1200)):
+        X0, Xe, _ = _relax("explicit", dt, steps)
+        _, Xi, sim = _relax("implicit", dt, steps)
+        moved = np.abs(Xe - X0).max()
+        diffs.append(np.abs(Xi - Xe).max() / moved)
+        assert sim.scheme.last_residual <= sim.scene.ib.krylov_tolerance
+    assert diffs[0] < 0.005
+    order = np.log(diffs[0] / diffs[1]) / np.log(4.0)
+    assert 0.9 <= order <= 1.1, (diffs, order)
+
+
+def test_the_seeds_red_cell_blows_up_explicitly_at_the_seeds_dt_and_runs_implicitly():
+    """Crowl & Fogelson's Table I red cell (K = 5e2 dyn/cm) at h = 1/7 um in 1100 1/s shear,
+    Stokes, dt = 2e-8 s (their dt; the explicit limit here is about 9e-9 s): the explicit step
+    fails within 100 steps; the implicit one runs them with the cell's area within 1e-6 and each
+    step's Krylov residual below the tolerance (1e-8)."""
+    raw = _stokes(stiff_scene("fftns", "explicit", 2e-8, 100))
+    sim = _build(raw)
+    with pytest.raises(SimulationError):
+        for _ in range(10):
+            sim.model.step(10)
+            sim.model.guard()
+    raw["ib"] = dict(raw["ib"], scheme="implicit")
+    sim = _build(raw)
+    a0 = sim.cells.areas(sim.structures.X)[0]
+    worst = 0.0
+    for _ in range(100):
+        sim.model.step(1)
+        worst = max(worst, sim.scheme.last_residual)
+    sim.model.guard()
+    assert abs(sim.cells.areas(sim.structures.X)[0] / a0 - 1) < 1e-6
+    assert 0 < worst <= 1e-8
+    assert sim.scheme.last_iterations >= 1
+    assert sim.scheme.applications >= 100 * sim.scheme.last_iterations // 2
+
+
+def test_a_krylov_solve_that_runs_out_of_iterations_stops_the_run_with_the_key():
+    """One GMRES iteration cannot solve the stiff cell's system to 1e-8: the step raises a
+    SimulationError naming ib.krylov_max_iterations."""
+    raw = _stokes(stiff_scene("fftns", "implicit", 1e-7, 10))
+    raw["ib"] = dict(raw["ib"], krylov_max_iterations=1)
+    sim = _build(raw)
+    with pytest.raises(SimulationError, match="ib.krylov_max_iterations"):
+        sim.model.step(1)
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"solver": "lbm"}, "ib.scheme = 'implicit': needs a fluid step that is linear in the force"),
+    ({"fftns": {"advection": True}}, "ib.scheme = 'implicit': needs a fluid step that is linear"),
+    ({"ib": {"scheme": "implicit", "krylov_tolerance": 0}}, "ib.krylov_tolerance"),
+    ({"ib": {"scheme": "explicit", "krylov_tolerance": 1e-6}},
+     "ib.krylov_tolerance: used only with ib.scheme = 'implicit'"),
+])
+def test_scenes_that_cannot_run_the_implicit_scheme_are_refused_on_loading(change, message):
+    raw = _stokes(relax_scene("fftns", "implicit", 0.5e-6, 1e-6, 1e-5))
+    raw.update(change)
+    with pytest.raises(SceneError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        load_scene(raw)
