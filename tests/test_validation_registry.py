@@ -29,7 +29,7 @@ BAD_VALUES = {
     "rows": "/dev/null/rows.jsonl", "quick": "maybe", "area_moduli": "0,1", "marker_spacings": "0", "spacing_modulus": "0",
     "stability_steps": "1", "measure_stability": "maybe", "bending_moduli": "0",
     "strain": "0", "hematocrit": "0.7", "platelets": "-1", "width": "0", "length": "0",
-    "sample": "0", "seed": "-1", "solvers": "nope", "presets": "soft", "arrangement": "lattice",
+    "sample": "0", "seed": "-1", "solvers": "nope", "presets": "soft", "precisions": "half", "arrangement": "lattice",
 }
 
 

@@ -202,7 +202,16 @@ class FFTNSSolver(FluidSolver):
                           fft_backend=m.fft_backend, threads=int(threads),
                           planning={"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE",
                                     "patient": "FFTW_PATIENT"}[m.fft_planning])
-        return cls(cfg)
+        solver = cls(cfg)
+        from ibframe.stepping import scheme_class
+        # a scheme that treats the structure forces implicitly has no tether dt limit to warn of
+        solver.implicit_forces = bool(getattr(scheme_class(scene.ib.scheme),
+                                              "needs_linear_fluid", False))
+        return solver
+
+    #: whether the scene's IB scheme treats the structure forces (and so the tethers)
+    #: implicitly (set by :meth:`from_scene`; no explicit tether limit then)
+    implicit_forces = False
 
     def wall_markers(self) -> list[dict]:
         c = self.config
@@ -222,7 +231,7 @@ class FFTNSSolver(FluidSolver):
 
     def warnings(self) -> list[str]:
         lim = self.tether_dt_limit()
-        if self.dt > lim:
+        if self.dt > lim and not self.implicit_forces:
             return [f"time.dt = {self.dt:.3g} s exceeds the estimated explicit-IB limit of the "
                     f"tethered walls, {lim:.3g} s = {TETHER_DT_COEFF} sqrt(rho h / "
                     f"fftns.tether_stiffness), by {self.dt / lim:.2g}x: expect the run to blow up; "

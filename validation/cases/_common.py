@@ -375,3 +375,12 @@ def log_bisect(stable, lo: float, hi: float, iterations: int) -> tuple[float, fl
         else:
             b = m
     return a, b
+
+
+def stokes_if_needed(raw: dict, solver: str, scheme: str) -> dict:
+    """``raw`` with the FFT solver in Stokes mode (``fftns.advection = false``) when ``scheme``
+    needs a fluid step linear in the force (the ``implicit`` scheme); otherwise unchanged."""
+    from ibframe.stepping import scheme_class
+    if solver == "fftns" and getattr(scheme_class(scheme), "needs_linear_fluid", False):
+        raw["fftns"] = dict(raw.get("fftns", {}), advection=False)
+    return raw

@@ -15,7 +15,8 @@ from structures.membrane import DYN_CM, DYN_PER_CM, PLATELET_DEFAULTS
 
 from ..base import (Case, Integers, OptionError, Real, SchemeNames, SolverName, Time,
                     all_schemes, options, plan_steps, run_sim, scene_steps)
-from ._common import DENSITY, VISCOSITY, check_scenes, convergence_figure, observed_orders
+from ._common import DENSITY, VISCOSITY, check_scenes, convergence_figure, observed_orders, \
+    stokes_if_needed
 
 #: the periodic box [m] and the initial semi-axes of the ellipse [m]
 BOX = 10e-6
@@ -82,7 +83,7 @@ def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
     grid spacing h [m], to t_end [s] at dt [s]; markers ``spacing`` h apart."""
     D = RELAX_PRESTRETCH * 2 * math.sqrt(axes[0] * axes[1])
     n = int(round(L / h))
-    return {"name": "ellipse_relaxation", "solver": solver,
+    return stokes_if_needed({"name": "ellipse_relaxation", "solver": solver,
             "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{L / n!r} m",
                        "y_boundary": "periodic"},
             "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
@@ -91,7 +92,7 @@ def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
             "output": {"profile_plot": False},
             "cells": [{"kind": "platelet", "diameter": f"{D!r} m", "center": [f"{L / 2!r} m", f"{L / 2!r} m"],
                        "initial_axes": [f"{axes[0]!r} m", f"{axes[1]!r} m"],
-                       **PLATELET_MODULI, "marker_spacing": spacing}]}
+                       **PLATELET_MODULI, "marker_spacing": spacing}]}, solver, scheme)
 
 
 def check(o: Options) -> None:

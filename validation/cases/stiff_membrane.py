@@ -18,7 +18,7 @@ from ibframe.simulation import build
 
 from ..base import Case, Integer, SchemeNames, SolverName, all_schemes, options, plan_steps
 from ._common import (CF2010_H, CF2010_SHEAR_RATE, check_scenes, log_bisect, shear_cell_scene,
-                      trial_is_stable)
+                      stokes_if_needed, trial_is_stable)
 
 #: the bisection bracket [s]; its top is the dt of Crowl & Fogelson 2010, so "stable at the top"
 #: means the paper's dt is stable
@@ -48,12 +48,15 @@ class Options:
 def stiff_scene(solver, scheme, dt, steps, area_modulus=None):
     """The red cell of Crowl & Fogelson 2010 in a 10 um Couette box at 1100 1/s, ``steps`` steps
     of dt [s]. ``area_modulus``: a scene string, e.g. '1e-1 dyn/cm'; None (the default): the
-    paper's Table I value, as ``structures.membrane.RBC_DEFAULTS`` gives every rbc."""
+    paper's Table I value, as ``structures.membrane.RBC_DEFAULTS`` gives every rbc. A scheme
+    that needs a fluid step linear in the force (``implicit``) gets the FFT solver in Stokes
+    mode (the explicit schemes keep the case's Navier-Stokes set-up)."""
     cell = {"kind": "rbc"}
     if area_modulus is not None:
         cell["area_modulus"] = area_modulus
-    return shear_cell_scene("stiff_rbc", solver, CF2010_SHEAR_RATE, dt, steps * dt, cell,
-                            ib={"scheme": scheme, "guard_interval": 10})
+    raw = shear_cell_scene("stiff_rbc", solver, CF2010_SHEAR_RATE, dt, steps * dt, cell,
+                           ib={"scheme": scheme, "guard_interval": 10})
+    return stokes_if_needed(raw, solver, scheme)
 
 
 def _build(scene: dict):
