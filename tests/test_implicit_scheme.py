@@ -120,3 +120,15 @@ def test_scenes_that_cannot_run_the_implicit_scheme_are_refused_on_loading(chang
     raw.update(change)
     with pytest.raises(SceneError, match=message.replace("(", r"\(").replace(")", r"\)")):
         load_scene(raw)
+
+
+def test_the_cases_give_the_implicit_scheme_stokes_flow_and_leave_it_out_of_their_defaults():
+    """relax_scene / stiff_scene put the FFT solver in Stokes mode for the implicit scheme only
+    (the LBM scene is left as it is, to be refused), and the cases' default scheme list holds the
+    schemes every solver runs."""
+    from validation.base import all_schemes
+    assert relax_scene("fftns", "implicit", 0.5e-6, 1e-6, 1e-5)["fftns"] == {"advection": False}
+    assert "fftns" not in relax_scene("fftns", "explicit", 0.5e-6, 1e-6, 1e-5)
+    assert stiff_scene("fftns", "implicit", 2e-8, 10)["fftns"] == {"advection": False}
+    assert "fftns" not in stiff_scene("lbm", "implicit", 2e-8, 10)
+    assert all_schemes() == ("explicit", "midpoint")
