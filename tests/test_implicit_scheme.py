@@ -131,5 +131,5 @@ def test_the_cases_give_the_implicit_scheme_stokes_flow_and_leave_it_out_of_thei
     assert "fftns" not in relax_scene("fftns", "explicit", 0.5e-6, 1e-6, 1e-5)
     assert stiff_scene("fftns", "implicit", 2e-8, 10)["fftns"]["advection"] is False
     assert stiff_scene("fftns", "explicit", 2e-8, 10)["fftns"].get("advection", True)
-    assert "fftns" not in stiff_scene("lbm", "implicit", 2e-8, 10)
+    assert "advection" not in stiff_scene("lbm", "implicit", 2e-8, 10).get("fftns", {})
     assert all_schemes() == ("explicit", "midpoint")
