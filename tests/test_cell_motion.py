@@ -129,3 +129,14 @@ def test_the_stiffness_figure_draws_each_periods_scatter_and_the_series(tmp_path
         del r["series"]
     plot_rbc_stiffness(result, tmp_path / "b.png")
     assert len(seen["axes"]) == 5
+
+
+def test_a_tumble_without_a_whole_half_turn_is_described_not_crashed_on():
+    """A run whose axis turned past 90 deg but not 180 after the transient (a tumbling regime,
+    no period: seen at 26 points, K = 20, 200 ms) gets a line that says so and gives the turn."""
+    from validation.cases import rbc_shear
+    line = rbc_shear.describe({"regime": "tumbling", "tumbling_period_s": None,
+                               "turned_deg": 176.5, "axis_ratio": 2.09, "periods_averaged": 0})
+    assert line.startswith("tumbling (the axis turned 176 deg") or \
+        line.startswith("tumbling (the axis turned 177 deg")
+    assert "axis ratio 2.09" in line

@@ -231,6 +231,9 @@ def describe(r: dict) -> str:
                 f"{r['swing_deg']:.1f}), axis ratio {r['axis_ratio']:.2f} : 1 (moments "
                 f"{r['axis_ratio_moments']:.2f}), period {1e3 * r['tank_treading_period_s']:.2f}"
                 f" ms over {r['periods_averaged']}")
+    if r["regime"] == "tumbling" and r["tumbling_period_s"] is None:
+        return (f"tumbling (the axis turned {r['turned_deg']:.0f} deg, no whole half-turn after "
+                f"the transient: run longer for its period), axis ratio {r['axis_ratio']:.2f}")
     if r["regime"] == "tumbling":
         return (f"tumbling, half-turn period {1e3 * r['tumbling_period_s']:.2f} ms over "
                 f"{r['periods_averaged']}, axis ratio {r['axis_ratio']:.2f}")
