@@ -140,3 +140,22 @@ def test_a_tumble_without_a_whole_half_turn_is_described_not_crashed_on():
     assert line.startswith("tumbling (the axis turned 176 deg") or \
         line.startswith("tumbling (the axis turned 177 deg")
     assert "axis ratio 2.09" in line
+
+
+def test_a_flip_during_the_transient_then_tank_treading_is_tank_treading():
+    """The axis turns clockwise through 160 deg in the first 10 % of the run (the start-up
+    transient), then swings about -140 deg while the marker goes round every 10 ms: the regime
+    is read after the transient, so tank-treading, its inclination the whole-period mean written
+    in (-90, 90] (40 deg) and period 10 ms; the whole run's turn is still reported (160 deg)."""
+    T = 0.01
+    t = np.linspace(0, 6 * T, 1201)
+    flip = np.clip(t / (0.6 * T), 0, 1)                  # 20 deg -> -140 deg (= 40 deg)
+    theta = np.radians(20 - 160 * flip + 4 * np.sin(2 * math.pi * t / T) * (t > 0.6 * T))
+    psi = -2 * math.pi * t / T
+    a = cm.analyse(_series(t, theta, theta + psi))
+    assert a["regime"] == "tank-treading"
+    assert a["turned_deg"] == pytest.approx(160.0, abs=4.5)
+    assert a["tank_treading_period_s"] == pytest.approx(T, rel=1e-3)
+    # the mean axis, -140 deg, is the axis at 40 deg: reported in (-90, 90]
+    assert a["inclination_deg"] == pytest.approx(40.0, abs=0.05)
+    assert a["per_period"]["inclination_deg"] == pytest.approx([40.0] * 4, abs=0.05)

@@ -13,8 +13,10 @@ How a run is read (:func:`analyse`):
   outline, ``MembraneSet.diagnostics``), unwrapped with period pi (an axis, not a vector);
 * the phase psi(t) of one tracked marker (marker 0) about the centroid, measured from the major
   axis and unwrapped: the membrane's own rotation around the cell;
-* **tumbling** when the major axis has turned clockwise by more than 90 degrees from where it
-  started (a tank-treading cell, swinging or not, stays inside the shear's extensional quadrant);
+* **tumbling** when the major axis has turned clockwise by more than 90 degrees after the
+  start-up transient (the run's first quarter; a cell that flips once while the shear starts
+  and then tank-treads is not tumbling; a tank-treading cell, swinging or not, stays inside the
+  shear's extensional quadrant);
   **tank-treading** when, without that, the tracked marker has gone once round the cell
   (psi has fallen by 2 pi); otherwise the run is too short to say (**undetermined**);
 * the tank-treading period is the time psi takes to fall by 2 pi, averaged over the whole
@@ -182,13 +184,20 @@ def _window_mean(t, y, t0, t1) -> float:
     return float(np.trapezoid(yy, tt) / (t1 - t0))
 
 
+def _axis_deg(angle: float) -> float:
+    """An axis angle [rad] (unwrapped: any multiple of pi) in degrees in (-90, 90]."""
+    d = math.degrees(angle) % 180.0
+    return d - 180.0 if d > 90.0 else d
+
+
 def analyse(series: dict) -> dict:
     """What the time series (``Recorder.arrays()``) of one run say (module docstring): regime,
     inclination_deg (null unless tank-treading), swing_deg (its range over the averaged
     periods), axis_ratio (extents) and axis_ratio_moments, tank_treading_period_s,
     tumbling_period_s, periods_averaged, the averaging window [s], area_drift and
     perimeter_drift (largest |A/A0 - 1| and |P/P0 - 1| over the run), turned_deg (the axis's
-    clockwise turn), per_period (each averaged period's own length [s], axis ratio and
+    clockwise turn over the whole run; the regime counts only the turn after the transient:
+    more than 90 deg is tumbling), per_period (each averaged period's own length [s], axis ratio and
     inclination [deg], in time order: their scatter is the noise of a one-period mean)."""
     t = series["t"]
     theta = np.unwrap(2 * series["inclination"]) / 2
@@ -203,15 +212,20 @@ def analyse(series: dict) -> dict:
            "axis_ratio": float(series["axis_ratio"][-1]),
            "axis_ratio_moments": float(series["axis_ratio_moments"][-1]),
            "final_inclination_deg": math.degrees(float(series["inclination"][-1]))}
-    tumbling = turned > math.pi / 2
+    # the regime is read after the start-up transient (TRANSIENT of the run): a cell that
+    # flips once while the shear starts (seen at 26 points, K = 20) and then tank-treads is not
+    # tumbling; a run too short to have samples after it is read whole
+    i0 = int(np.searchsorted(t, TRANSIENT * t[-1]))
+    if i0 >= len(t) - 1:
+        i0 = 0
+    tumbling = float(theta[i0] - theta[i0:].min()) > math.pi / 2
     series_, step = (theta, math.pi) if tumbling else (psi, 2 * math.pi)
     marks = _crossings(t, series_, step)
     out["regime"] = "tumbling" if tumbling else ("tank-treading" if marks else "undetermined")
     if not marks:
         return out
-    # whole periods counted from the end of the start-up transient (TRANSIENT of the run);
-    # when none fits after it, the first period from the start
-    i0 = int(np.searchsorted(t, TRANSIENT * t[-1]))
+    # whole periods counted from the end of the start-up transient; when none fits after it,
+    # the first period from the start
     after = _crossings(t[i0:], series_[i0:], step)
     if after:
         first, last, n = float(t[i0]), after[-1], len(after)
@@ -230,12 +244,12 @@ def analyse(series: dict) -> dict:
         "period_s": [b - a for a, b in zip(bounds[:-1], bounds[1:])],
         "axis_ratio": [_window_mean(t, series["axis_ratio"], a, b)
                        for a, b in zip(bounds[:-1], bounds[1:])],
-        "inclination_deg": ([math.degrees(_window_mean(t, theta, a, b))
+        "inclination_deg": ([_axis_deg(_window_mean(t, theta, a, b))
                              for a, b in zip(bounds[:-1], bounds[1:])]
                             if out["regime"] == "tank-treading" else None)}
     if out["regime"] == "tank-treading":
         out["tank_treading_period_s"] = period
-        out["inclination_deg"] = math.degrees(_window_mean(t, theta, first, last))
+        out["inclination_deg"] = _axis_deg(_window_mean(t, theta, first, last))
         out["swing_deg"] = math.degrees(float(theta[m].max() - theta[m].min())) if m.any() \
             else 0.0
     else:
