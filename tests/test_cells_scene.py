@@ -5,7 +5,12 @@ import pytest
 
 import ibframe
 from ibframe.registry import available_solvers
-from ibframe.stepping import available_schemes
+from ibframe.stepping import available_schemes, scheme_class
+
+#: the IB schemes that run on every solver (the implicit one needs a fluid step linear in the
+#: force: tests/test_implicit_scheme.py)
+GENERAL_SCHEMES = [s for s in available_schemes()
+                   if not getattr(scheme_class(s), "needs_linear_fluid", False)]
 from tests.scenes import merged, scene_dict
 
 
@@ -74,7 +79,7 @@ def test_run_writes_cells_and_markers(tmp_path):
         assert off[-1] == f["markers/X"].shape[1]
 
 
-@pytest.mark.parametrize("scheme", available_schemes())
+@pytest.mark.parametrize("scheme", GENERAL_SCHEMES)
 def test_stiff_membrane_blow_up_names_the_cell(scheme):
     # the seed's RBC (K = 5e2 dyn/cm) at dt = 1e-7 s, h = 0.5 um is far past the explicit limit
     raw = scene([RBC], time={"dt": "1e-7 s", "duration": "1e-4 s"}, lbm={"max_mach": 0.3},
@@ -90,7 +95,7 @@ def test_stiff_membrane_blow_up_names_the_cell(scheme):
 
 
 @pytest.mark.parametrize("solver", available_solvers())
-@pytest.mark.parametrize("scheme", available_schemes())
+@pytest.mark.parametrize("scheme", GENERAL_SCHEMES)
 def test_schemes_run_on_every_solver_and_conserve_momentum_balance(solver, scheme):
     raw = scene([RBC | {"area_modulus": "1e-1 dyn/cm"}, PLT], solver=solver,
                 ib={"scheme": scheme}, time={"dt": "2e-8 s", "duration": "2e-6 s"})
