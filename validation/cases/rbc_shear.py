@@ -58,7 +58,7 @@ class Options:
     solver: SolverName() = "lbm"
     """Fluid solver (a registered one: lbm, fftns). Default lbm."""
     quick: Switch() = False
-    """A coarser, narrower, shorter run: 30 points along the axis (h = 0.27 um), walls 2.5
+    """A coarser, narrower, shorter run: 26 points along the axis (h = 0.31 um), walls 2.5
     diameters apart and 40 ms instead of 40 points (h = 0.2 um), 5 diameters and 100 ms;
     --points, --confinement and --t-end, when given, win. Default false."""
     points: _optional(Integer(ge=10, le=200)) = None
