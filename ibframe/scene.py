@@ -833,16 +833,15 @@ def _check_registries(scene: Scene) -> None:
         raise SceneError(f"ib.scheme = {scene.ib.scheme!r}: unknown IB time scheme (available: "
                          f"{', '.join(available_schemes())})")
     from .registry import get_solver
-    from .stepping import scheme_class
-    if getattr(scheme_class(scene.ib.scheme), "needs_linear_fluid", False) \
-            and not get_solver(scene.solver).linear_in_force(scene.solver_options):
+    from .stepping import needs_linear_fluid
+    implicit = needs_linear_fluid(scene.ib.scheme)
+    if implicit and not get_solver(scene.solver).linear_in_force(scene.solver_options):
         raise SceneError(f"ib.scheme = {scene.ib.scheme!r}: needs a fluid step that is linear in "
                          f"the force, which solver = {scene.solver!r} with these options does not "
                          "have; use solver = 'fftns' with fftns.advection = false (Stokes flow)")
     defaults = IBOptions()
     for key in ("krylov_tolerance", "krylov_max_iterations"):
-        if getattr(scene.ib, key) != getattr(defaults, key) \
-                and not getattr(scheme_class(scene.ib.scheme), "needs_linear_fluid", False):
+        if getattr(scene.ib, key) != getattr(defaults, key) and not implicit:
             raise SceneError(f"ib.{key}: used only with ib.scheme = 'implicit' (it is "
                              f"{scene.ib.scheme!r}); remove the key or change ib.scheme")
 

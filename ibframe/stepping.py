@@ -21,9 +21,10 @@ def get_scheme(name: str):
     return _SCHEMES[name]()
 
 
-def scheme_class(name: str) -> type:
-    """The class registered under ``name`` (KeyError if none)."""
-    return _SCHEMES[name]
+def needs_linear_fluid(name: str) -> bool:
+    """Whether the scheme ``name`` needs a fluid step linear in the force (and so treats the
+    structure forces implicitly): the ``implicit`` scheme."""
+    return bool(getattr(_SCHEMES[name], "needs_linear_fluid", False))
 
 
 def available_schemes() -> list[str]:

@@ -5,12 +5,11 @@ import pytest
 
 import ibframe
 from ibframe.registry import available_solvers
-from ibframe.stepping import available_schemes, scheme_class
+from ibframe.stepping import available_schemes, needs_linear_fluid
 
 #: the IB schemes that run on every solver (the implicit one needs a fluid step linear in the
 #: force: tests/test_implicit_scheme.py)
-GENERAL_SCHEMES = [s for s in available_schemes()
-                   if not getattr(scheme_class(s), "needs_linear_fluid", False)]
+GENERAL_SCHEMES = [s for s in available_schemes() if not needs_linear_fluid(s)]
 from tests.scenes import merged, scene_dict
 
 

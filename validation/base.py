@@ -416,9 +416,8 @@ def all_schemes() -> tuple[str, ...]:
     """Default of a ``schemes`` field: every registered IB time scheme that runs on every solver,
     in registration order (one that needs a fluid step linear in the force, ``implicit``, is
     asked for by name)."""
-    from ibframe.stepping import available_schemes, scheme_class
-    return tuple(s for s in available_schemes()
-                 if not getattr(scheme_class(s), "needs_linear_fluid", False))
+    from ibframe.stepping import available_schemes, needs_linear_fluid
+    return tuple(s for s in available_schemes() if not needs_linear_fluid(s))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -203,10 +203,9 @@ class FFTNSSolver(FluidSolver):
                           planning={"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE",
                                     "patient": "FFTW_PATIENT"}[m.fft_planning])
         solver = cls(cfg)
-        from ibframe.stepping import scheme_class
+        from ibframe.stepping import needs_linear_fluid
         # a scheme that treats the structure forces implicitly has no tether dt limit to warn of
-        solver.implicit_forces = bool(getattr(scheme_class(scene.ib.scheme),
-                                              "needs_linear_fluid", False))
+        solver.implicit_forces = needs_linear_fluid(scene.ib.scheme)
         return solver
 
     #: whether the scene's IB scheme treats the structure forces (and so the tethers)

@@ -2,9 +2,9 @@
 Fogelson 2010, section 4.2: 50 x 100 um, 1100 1/s, red cells packed to the hematocrit, 12
 platelets of 2.38 um) for each solver, grid and red-cell stiffness preset, in one run.
 
-For each combination (the LBM's also in each storage precision asked for): the dt a run would use and why (0.7 of the stiffest membrane's explicit-IB
-limit c sqrt(rho h^3 / E), capped by the LBM at the seed's tau or the FFT solver's Courant number
-at the centreline speed: ``validation.cases._cell_motion.capped_dt``), the seconds per step
+For each combination (the LBM's also in each storage precision asked for): the dt a run would
+use and why (0.7 of the stiffest membrane's explicit-IB limit c sqrt(rho h^3 / E), capped by
+the LBM at the seed's tau or the FFT solver's Courant number at the centreline speed: ``validation.cases._cell_motion.capped_dt``), the seconds per step
 (median over blocks, after a warm-up), and so the simulated milliseconds per wall-clock hour;
 beside them where else a run's time goes: the packing and build (once), a guard (every
 ``ib.guard_interval`` steps), an output frame (every ``output.interval``; velocity and markers)
@@ -114,8 +114,7 @@ def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks:
         ck = _median(lambda: sim.checkpoint(d), 1, 1)
     steps_per_frame = FRAME_INTERVAL / dt
     gi = sim.scene.ib.guard_interval
-    used = getattr(S, "dtype", None)
-    return {"solver": solver, "precision": str(used) if used is not None else "float64",
+    return {"solver": solver, "precision": str(S.dtype),
             "n_across": n, "h_m": h, "preset": preset,
             "red_cells": sum(c.kind == "rbc" for c in sim.scene.cells),
             "platelets": sum(c.kind == "platelet" for c in sim.scene.cells),

@@ -380,7 +380,7 @@ def log_bisect(stable, lo: float, hi: float, iterations: int) -> tuple[float, fl
 def stokes_if_needed(raw: dict, solver: str, scheme: str) -> dict:
     """``raw`` with the FFT solver in Stokes mode (``fftns.advection = false``) when ``scheme``
     needs a fluid step linear in the force (the ``implicit`` scheme); otherwise unchanged."""
-    from ibframe.stepping import scheme_class
-    if solver == "fftns" and getattr(scheme_class(scheme), "needs_linear_fluid", False):
+    from ibframe.stepping import needs_linear_fluid
+    if solver == "fftns" and needs_linear_fluid(scheme):
         raw["fftns"] = dict(raw.get("fftns", {}), advection=False)
     return raw

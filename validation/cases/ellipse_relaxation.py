@@ -83,7 +83,7 @@ def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
     grid spacing h [m], to t_end [s] at dt [s]; markers ``spacing`` h apart."""
     D = RELAX_PRESTRETCH * 2 * math.sqrt(axes[0] * axes[1])
     n = int(round(L / h))
-    return stokes_if_needed({"name": "ellipse_relaxation", "solver": solver,
+    raw = {"name": "ellipse_relaxation", "solver": solver,
             "domain": {"length": f"{L!r} m", "width": f"{L!r} m", "h": f"{L / n!r} m",
                        "y_boundary": "periodic"},
             "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
@@ -92,7 +92,8 @@ def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
             "output": {"profile_plot": False},
             "cells": [{"kind": "platelet", "diameter": f"{D!r} m", "center": [f"{L / 2!r} m", f"{L / 2!r} m"],
                        "initial_axes": [f"{axes[0]!r} m", f"{axes[1]!r} m"],
-                       **PLATELET_MODULI, "marker_spacing": spacing}]}, solver, scheme)
+                       **PLATELET_MODULI, "marker_spacing": spacing}]}
+    return stokes_if_needed(raw, solver, scheme)
 
 
 def check(o: Options) -> None:
