@@ -28,8 +28,9 @@ PLATELET_DEFAULTS = dict(tension_law="hookean", stiffness=1e-1 * DYN_PER_CM,
 
 #: named red-cell moduli: 'seed' is Crowl & Fogelson's Table I as written (every rbc's
 #: default); 'reduced' is Table I with a smaller area modulus K (4 dyn/cm, K/G = 667), the
-#: value ``ibframe validate rbc-stiffness`` is measuring (README, "How stiff is stiff
-#: enough"): the explicit-IB limit grows as 1 / sqrt(K), 11x at K = 4
+#: smallest K whose single cell in shear is within 2 % of K = 20's in inclination, axis ratio
+#: and tank-treading period (``ibframe validate rbc-stiffness``, 30 points, 150 ms; README "How
+#: stiff is stiff enough"): the explicit-IB limit grows as 1 / sqrt(K), 11x at K = 4
 RBC_PRESETS = {"seed": dict(RBC_DEFAULTS),
                "reduced": dict(RBC_DEFAULTS, area_modulus=4.0 * DYN_PER_CM)}
 

@@ -26,6 +26,19 @@ def test_rows_are_kept_and_read_back_by_key(tmp_path):
     assert RunRows(None).get({"K": 4.0}) is None
 
 
+
+def test_rows_kept_before_a_setting_existed_match_its_default_only(tmp_path):
+    """A row kept before ``scheme`` was a setting ran at its default: a run at the default
+    reads it back, a run at another value does not."""
+    f = tmp_path / "rows.jsonl"
+    RunRows(str(f)).put({"run": {"K": 4.0}, "steps": 10}, {"inclination_deg": 17.1})
+    kept = RunRows(str(f), added={"scheme": "explicit"})
+    assert kept.get({"run": {"K": 4.0, "scheme": "explicit"}, "steps": 10}) == \
+        {"inclination_deg": 17.1}
+    assert kept.get({"run": {"K": 4.0, "scheme": "implicit"}, "steps": 10}) is None
+    assert RunRows(str(f)).get({"run": {"K": 4.0, "scheme": "explicit"}, "steps": 10}) is None
+
+
 def test_a_rerun_of_rbc_regimes_reads_its_runs_back(tmp_path, monkeypatch):
     """Two tiny runs (10 points, strain 0.05), then the same command again: no simulation is
     made (run_cell would raise) and the rows are the same."""

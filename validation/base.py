@@ -267,10 +267,16 @@ class RunRows:
     ``key``: a JSON-ready dict of every setting the run's answer depends on (a run is reused
     only when its key is equal). ``path`` None: nothing is kept (every run is made). The file
     is read again on every miss, so two processes given the same file (each with the runs in
-    its own order) share the work instead of repeating it."""
+    its own order) share the work instead of repeating it.
 
-    def __init__(self, path: "str | None"):
+    ``added``: settings added to the key after rows were kept, with their defaults (name ->
+    value). An entry of that name holding that value is left out of the key when it is
+    compared, at any depth, so the rows of a file written before the setting existed (which ran
+    at its default) are still read back; a run at another value is not matched to them."""
+
+    def __init__(self, path: "str | None", added: "dict | None" = None):
         self.path = Path(path) if path else None
+        self.added = dict(added or {})
         self._done: dict[str, dict] = {}
         self.reused = 0
         self._read()
@@ -286,10 +292,17 @@ class RunRows:
                 except (ValueError, KeyError, TypeError):
                     continue        # a line cut short by a kill: that run is made again
 
-    @staticmethod
-    def _text(key) -> str:
+    def _text(self, key) -> str:
         from ibframe.cli import _plain
-        return json.dumps(_plain(key), sort_keys=True)
+        return json.dumps(self._strip(_plain(key)), sort_keys=True)
+
+    def _strip(self, key):
+        if isinstance(key, dict):
+            return {k: self._strip(v) for k, v in key.items()
+                    if not (k in self.added and v == self.added[k])}
+        if isinstance(key, list):
+            return [self._strip(v) for v in key]
+        return key
 
     def get(self, key) -> "dict | None":
         """The kept row of the run with this key, or None."""

@@ -122,7 +122,7 @@ def check(o: Options) -> None:
 def run(o: Options) -> dict:
     from ibframe.scene import load_scene, steps_of
     EBs, gs = grid(o)
-    kept = RunRows(o.rows)
+    kept = RunRows(o.rows, added=rs.ADDED_SETTINGS)
     plans, rows = [], []
     for g in gs:
         for EB in EBs:

@@ -58,6 +58,11 @@ def _scheme_names() -> tuple:
     return tuple(available_schemes())
 
 
+#: settings added to Options after rows of the many-run cases (rbc-stiffness, rbc-regimes)
+#: were first kept, with the value those rows ran at (validation.base.RunRows' ``added``)
+ADDED_SETTINGS = {"scheme": "explicit", "advection": True}
+
+
 @options
 class Options:
     solver: SolverName() = "lbm"

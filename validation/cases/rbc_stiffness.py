@@ -103,7 +103,7 @@ def largest_stable_dt(so: rs.Options, steps: int, iterations: int = 8) -> dict:
 
 def run(o: Options) -> dict:
     rows, spacing_rows = [], []
-    kept = RunRows(o.rows)
+    kept = RunRows(o.rows, added=rs.ADDED_SETTINGS)
     Ks = sorted(o.area_moduli, reverse=True)
     for K in Ks:
         rows.append(_one(o, K, o.marker_spacings[0], o.measure_stability, kept))
