@@ -198,6 +198,11 @@ class Time:
     """Simulated time of a run, e.g. '5 ms'."""
 
 
+#: the ``[ib]`` keys used only by ib.scheme = 'implicit' (refused with another scheme)
+IMPLICIT_ONLY_KEYS = ("krylov_tolerance", "krylov_max_iterations", "preconditioner",
+                      "preconditioner_refresh")
+
+
 @scene_dataclass
 class IBOptions:
     """Immersed-boundary coupling options."""
@@ -849,8 +854,7 @@ def _check_registries(scene: Scene) -> None:
                          "have; use solver = 'fftns' with fftns.advection = false (Stokes flow) "
                          "or solver = 'lbm' with lbm.precision = 'float64'")
     defaults = IBOptions()
-    for key in ("krylov_tolerance", "krylov_max_iterations", "preconditioner",
-                "preconditioner_refresh"):
+    for key in IMPLICIT_ONLY_KEYS:
         if getattr(scene.ib, key) != getattr(defaults, key) and not implicit:
             raise SceneError(f"ib.{key}: used only with ib.scheme = 'implicit' (it is "
                              f"{scene.ib.scheme!r}); remove the key or change ib.scheme")

@@ -139,10 +139,9 @@ def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks:
     if dt is None:
         dt, why = cm.capped_dt(raw, solver, h, wall_speed=WALL_SHEAR_RATE * WIDTH / 4)
     else:
-        implicit_only = ("krylov_tolerance", "krylov_max_iterations", "preconditioner",
-                         "preconditioner_refresh")
+        from ibframe.scene import IMPLICIT_ONLY_KEYS
         explicit = dict(raw, ib={**{k: v for k, v in raw.get("ib", {}).items()
-                                    if k not in implicit_only}, "scheme": "explicit"})
+                                    if k not in IMPLICIT_ONLY_KEYS}, "scheme": "explicit"})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IbframeWarning)
             lim = build(load_scene(explicit)).membrane_dt_limit()[0]
@@ -150,24 +149,27 @@ def one(solver: str, n: int, preset: str, hematocrit: float, steps: int, blocks:
                f"(estimate)")
     raw["time"]["dt"] = f"{dt!r} s"
     from ibframe.errors import SceneError, SimulationError
+
+    def failed(precision, error, steps_done, **more):
+        """The row of a run refused or stopped: its error kept, no timing."""
+        return {"solver": solver, "scheme": scheme, "precision": precision, "n_across": n,
+                "h_m": h, "preset": preset, **more, "dt_s": dt, "dt_rule": why,
+                "error": str(error), "steps_done": steps_done, "seconds_per_step": None,
+                "simulated_ms_per_wall_hour": None}
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)
         try:
             sim = build(load_scene(raw))
         except SceneError as e:                  # a given dt the solver refuses (LBM: Mach)
-            return {"solver": solver, "scheme": scheme, "precision": str(probe.solver.dtype),
-                    "n_across": n, "h_m": h, "preset": preset, "dt_s": dt, "dt_rule": why,
-                    "error": str(e), "steps_done": 0, "seconds_per_step": None,
-                    "simulated_ms_per_wall_hour": None}
+            return failed(str(probe.solver.dtype), e, 0)
     m, S = sim.model, sim.solver
     try:
         m.step(3)                                # warm-up (compilation, caches)
         per_step = _median(lambda: m.step(steps), 1, blocks) / steps
     except SimulationError as e:                 # a dt the scheme cannot take: a result too
-        return {"solver": solver, "scheme": scheme, "precision": str(S.dtype), "n_across": n,
-                "h_m": h, "preset": preset, "markers": int(sim.structures.n_markers),
-                "dt_s": dt, "dt_rule": why, "error": str(e), "steps_done": int(S.step_count),
-                "seconds_per_step": None, "simulated_ms_per_wall_hour": None}
+        return failed(str(S.dtype), e, int(S.step_count),
+                      markers=int(sim.structures.n_markers))
     guard = _median(sim.model.guard, 3, blocks)
     with tempfile.TemporaryDirectory() as d:
         from ibframe.io import OutputWriter
