@@ -93,6 +93,15 @@ def _cmd_run(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # printed below, once, as one line each
         sim = build(scene)
+    bad = sim.model.predicted_unstable()
+    if bad is not None and not args.force:
+        dt = sim.model.dt
+        raise SceneError(f"time.dt = {dt:.3g} s exceeds the estimated stability limit of "
+                         f"{bad['what']}, {bad['dt_s']:.3g} s, by {dt / bad['dt_s']:.2g}x: the "
+                         f"run is predicted to blow up; set time.dt to at most "
+                         f"{0.7 * bad['dt_s']:.3g} s (0.7 of the limit; `ibframe plan "
+                         f"{args.scene}` compares solvers and schemes), or add --force to run "
+                         "it anyway")
     for w in sim.warnings:
         print(f"warning: {w}", file=sys.stderr)
     _header(sim, scene, args)
@@ -371,6 +380,37 @@ def _time_arg(flag: str, text: "str | None") -> "float | None":
                            f"'200 ms' ({exc})") from None
 
 
+def _cmd_plan(args) -> int:
+    from .planner import lines, plan
+
+    def names(text, flag, known):
+        if text is None:
+            return None
+        out = [t.strip() for t in text.split(",") if t.strip()]
+        bad = [t for t in out if t not in known]
+        if not out or bad:
+            raise IbframeError(f"{flag} {text!r}: a comma-separated list of "
+                               f"{', '.join(known)}")
+        return out
+
+    from .registry import available_solvers
+    from .stepping import available_schemes
+    solvers = names(args.solvers, "--solvers", available_solvers())
+    schemes = names(args.schemes, "--schemes", available_schemes())
+    if args.json:
+        _check_writable(Path(args.json), "--json")
+    overrides = list(args.set or [])
+    if args.threads is not None:
+        overrides.append(f"machine.threads={args.threads}")
+    p = plan(args.scene, overrides, solvers, schemes, args.steps)
+    for line in lines(p):
+        print(f"ibframe: {line}")
+    if args.json:
+        _write_json(p, Path(args.json))
+        print(f"ibframe: wrote {args.json}")
+    return 0
+
+
 def _cmd_ensemble(args) -> int:
     from .ensemble import EnsembleInterrupted, run_ensemble, summary_lines
     checkpoint_s = _time_arg("--checkpoint-every", args.checkpoint_every)
@@ -462,7 +502,25 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--restart", metavar="CHECKPOINT",
                    help="continue from a checkpoint (the output file is appended to)")
+    r.add_argument("--force", action="store_true",
+                   help="run a scene whose time.dt is above an estimated stability limit "
+                   "(refused without it: `ibframe plan SCENE` says the limits)")
     r.set_defaults(func=_cmd_run)
+
+    pn = sub.add_parser(
+        "plan", help="before a run: a scene's dt limits, cost and memory on each solver and "
+        "IB scheme, from a short calibration run")
+    pn.add_argument("scene", help="scene TOML file")
+    pn.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                    help="override a scene value (repeatable), as for ibframe run")
+    pn.add_argument("--solvers", help="comma-separated solvers (default: all registered)")
+    pn.add_argument("--schemes", help="comma-separated IB schemes (default: all registered)")
+    pn.add_argument("--steps", type=_positive_int, default=10, metavar="N",
+                    help="steps timed per solver and scheme after two untimed ones (default 10)")
+    pn.add_argument("--threads", type=_threads_arg, metavar="N",
+                    help="threads (machine.threads), as for ibframe run")
+    pn.add_argument("--json", metavar="PATH", help="write the plan as JSON")
+    pn.set_defaults(func=_cmd_plan)
 
     v = sub.add_parser(
         "validate", help="run a validation case (ibframe validate --list)",
@@ -549,6 +607,16 @@ def make_parser() -> argparse.ArgumentParser:
 def _cores() -> int:
     from .threads import cores
     return cores()
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: a whole number of at least 1")
+    return n
 
 
 def _threads_arg(text: str) -> int:

@@ -191,6 +191,13 @@ class FluidSolver(abc.ABC):
         structures turn it into a dt (:meth:`ibframe.structure.Structure.stable_dt`)."""
         return None
 
+    def dt_limits(self) -> "list[tuple[float, str]]":
+        """The solver's own estimated stability limits on dt beside the membranes' (e.g. the
+        FFT solver's tethered walls): [(largest stable dt [s], what sets it, naming the scene
+        key)], [] when none applies to this set-up (the planner and ``ibframe run`` check
+        them)."""
+        return []
+
     def implicit_dt_measured(self) -> "float | None":
         """The largest dt [s] at which an implicit IB scheme (``needs_linear_fluid``) was
         measured stable on this solver (``ibframe validate stiff-membrane``), a lower bound, or

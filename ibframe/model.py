@@ -181,6 +181,31 @@ class Model:
         c *= get_delta(self.scene.ib.delta).membrane_dt_factor
         return self.structures.stable_dt(c * math.sqrt(self.scene.fluid.density * h ** 3))
 
+    def stability_limits(self) -> list[dict]:
+        """Every estimated limit on this scene's dt, smallest first: dicts with ``dt_s``, ``what``
+        (the body or part that sets it), ``kind`` ('estimate': above it the run is expected to
+        blow up; 'lower bound': the implicit step's largest measured-stable dt, beyond which
+        nothing was measured) and ``exceeded`` (time.dt above it). From
+        :meth:`membrane_dt_limit` and the solver's :meth:`~ibframe.fluid.FluidSolver.dt_limits`."""
+        from .stepping import needs_linear_fluid
+        out = []
+        lim = self.membrane_dt_limit()
+        if lim is not None:
+            out.append({"dt_s": float(lim[0]), "what": str(lim[1]),
+                        "kind": ("lower bound" if needs_linear_fluid(self.scene.ib.scheme)
+                                 else "estimate")})
+        for dt, what in self.solver.dt_limits():
+            out.append({"dt_s": float(dt), "what": what, "kind": "estimate"})
+        for d in out:
+            d["exceeded"] = bool(self.solver.dt > d["dt_s"])
+        return sorted(out, key=lambda d: d["dt_s"])
+
+    def predicted_unstable(self) -> "dict | None":
+        """The smallest estimated limit (``kind`` 'estimate') that time.dt exceeds, or None: what
+        ``ibframe run`` refuses without ``--force``."""
+        return next((d for d in self.stability_limits()
+                     if d["exceeded"] and d["kind"] == "estimate"), None)
+
     def _membrane_dt_warnings(self) -> list[str]:
         lim = self.membrane_dt_limit()
         if lim is None or self.solver.dt <= lim[0]:

@@ -83,3 +83,38 @@ def scene_dict(kind: str = "channel", solver: str = "lbm", *, cells=(), **sectio
 def make_scene(kind: str = "channel", solver: str = "lbm", *, cells=(), **sections):
     """``ibframe.load_scene(scene_dict(kind, solver, cells=cells, **sections))``."""
     return ibframe.load_scene(scene_dict(kind, solver, cells=cells, **sections))
+
+
+def write_toml(path, d: dict):
+    """Write the scene dict ``d`` as a TOML file at ``path`` (returned): top-level values, then
+    one table per dict section, then an array of tables per list of dicts (``[[cells]]``);
+    strings, booleans, numbers and lists of them only."""
+    import json
+
+    def val(v):
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + "}"
+        return repr(v)
+
+    def tables(v):
+        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
+
+    lines = [f"{k} = {val(v)}" for k, v in d.items()
+             if not isinstance(v, dict) and not tables(v)]
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
+    for k, v in d.items():
+        if tables(v):
+            for item in v:
+                lines.append(f"[[{k}]]")
+                lines += [f"{kk} = {val(vv)}" for kk, vv in item.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -21,7 +21,7 @@ import ibframe
 from ibframe import threads as th
 from ibframe.cli import catalogue, json_text, main
 from ibframe.errors import IbframeWarning
-from tests.scenes import make_scene, scene_dict
+from tests.scenes import make_scene, scene_dict, write_toml as _write_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -108,24 +108,6 @@ def test_threads_beyond_the_cores_and_bad_threads_flag_are_one_line_errors(tmp_p
 # --------------------------------------------------------------------------------------------
 # runs: header, estimate, extension, legs, reruns, live readers
 # --------------------------------------------------------------------------------------------
-
-def _write_toml(path, d):
-    def val(v):
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
-    lines = [f"{k} = {val(v)}" for k, v in d.items() if not isinstance(v, dict)]
-    for k, v in d.items():
-        if isinstance(v, dict):
-            lines.append(f"[{k}]")
-            lines += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
 
 def test_header_says_where_a_run_that_is_not_whole_steps_ends(tmp_path):
     """2.05e-5 s at dt = 1e-7 s is 205 steps; 2.04e-5 s is 204 steps; 2.045e-5 s is 204.5

@@ -234,6 +234,13 @@ class FFTNSSolver(FluidSolver):
             return math.inf
         return TETHER_DT_COEFF * math.sqrt(c.rho * c.h / c.tether_stiffness)
 
+    def dt_limits(self) -> "list[tuple[float, str]]":
+        lim = self.tether_dt_limit()
+        if math.isinf(lim) or self.implicit_forces:
+            return []
+        return [(lim, f"the tethered walls ({TETHER_DT_COEFF} sqrt(rho h / "
+                      "fftns.tether_stiffness))")]
+
     def warnings(self) -> list[str]:
         lim = self.tether_dt_limit()
         if self.dt > lim and not self.implicit_forces:

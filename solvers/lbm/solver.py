@@ -448,6 +448,14 @@ class LBMSolver(FluidSolver):
     def implicit_dt_measured(self) -> "float | None":
         return IMPLICIT_DT_MEASURED
 
+    def dt_limits(self) -> "list[tuple[float, str]]":
+        cfg, u = self.config, self.config.units
+        ma = u.mach(cfg.u_max)
+        if not ma > 0:
+            return []
+        return [(u.dt * cfg.max_mach / ma, "the LBM's Mach number (Ma = u dt sqrt(3) / h <= "
+                 f"lbm.max_mach = {cfg.max_mach:g} at the expected {cfg.u_max:.3g} m/s)")]
+
     def headline(self) -> dict:
         r = self.report()
         return {k: r[k] for k in ("solver", "collision", "tau", "mach_expected", "nx", "ny",

@@ -1,0 +1,127 @@
+"""ibframe plan (ibframe.planner) and ``ibframe run``'s refusal of a scene predicted unstable."""
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+import ibframe
+from ibframe.planner import SAFE_FRACTION, capillary_numbers, flow_numbers, plan
+from ibframe.registry import available_solvers
+from ibframe.stepping import available_schemes
+
+from .scenes import scene_dict, write_toml
+
+PLATELET = {"kind": "platelet", "center": ["4 um", "8 um"]}
+
+
+def _channel(**kw):
+    """The suite's 8 x 16 um channel (h = 1 um) at 1100 1/s wall shear rate, one platelet, 20
+    steps."""
+    return scene_dict("channel", flow={"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s",
+                                       "initial": "developed"},
+                      time={"duration": "2e-6 s"}, cells=[PLATELET], **kw)
+
+
+def test_flow_numbers_are_the_poiseuille_channel_s():
+    """The wall shear rate drive: the profile's largest |du/dy| is the wall shear rate (to the
+    401-point gradient's first-order end error, 1e-2 relative), u_max = gamma W / 4, Re =
+    rho u_max W / mu."""
+    sc = ibframe.load_scene(_channel())
+    f = flow_numbers(sc)
+    W, mu, rho = 16e-6, 1.2e-3, 1000.0
+    assert f["shear_rate_1_s"] == pytest.approx(1100.0, rel=1e-2)
+    assert f["u_max_m_s"] == pytest.approx(1100.0 * W / 4, rel=1e-12)
+    assert f["reynolds"] == pytest.approx(rho * 1100.0 * W / 4 * W / mu, rel=1e-12)
+
+
+def test_capillary_number_of_a_platelet_is_mu_gamma_a_over_S():
+    sim = ibframe.build(ibframe.load_scene(_channel()))
+    ca = capillary_numbers(sim, 1100.0)
+    assert ca["platelet"]["count"] == 1
+    S = 1e-1 * 1e-3                                      # Table II, N/m
+    assert ca["platelet"]["capillary_number"] == pytest.approx(1.2e-3 * 1100.0 * 1e-6 / S,
+                                                               rel=1e-12)
+
+
+def test_plan_has_a_row_per_solver_and_scheme_with_the_model_s_limits(tmp_path):
+    """Every registered solver x scheme gets a row; where it runs, its limits are the model's
+    and its calibrated wall time is the scene's steps times the seconds per step; the soonest
+    is the least of them."""
+    raw = _channel()
+    p = plan(raw, steps=3)
+    assert [(r["solver"], r["scheme"]) for r in p["rows"]] == \
+        [(s, k) for s in available_solvers() for k in available_schemes()]
+    walls = []
+    for r in p["rows"]:
+        if "error" in r:
+            continue
+        sim = ibframe.build(ibframe.load_scene(raw, overrides=[f"ib.scheme={r['scheme']!r}"]
+                                               + (["fftns.advection=false"]
+                                                  if r["changed"] else []),
+                                               solver=r["solver"]))
+        assert r["limits"] == sim.model.stability_limits()
+        assert r["predicted_stable"]
+        first = r["at"][0]
+        assert first["dt_s"] == sim.scene.time.dt
+        assert first["wall_seconds_for_duration"] == pytest.approx(
+            20 * first["seconds_per_step"], rel=1e-9)
+        walls += [a["wall_seconds_for_duration"] for a in r["at"]
+                  if "wall_seconds_for_duration" in a]
+    assert p["soonest"]["wall_seconds_for_duration"] == min(walls)
+    json.dumps(p)                                          # JSON-ready as it is
+
+
+@pytest.mark.parametrize("solver", available_solvers())
+def test_the_plan_s_explicit_limit_is_within_a_factor_two_of_the_measured_one(solver):
+    """The seed's red cell in shear at h = 1/7 um (the stiff-membrane case's scene): a
+    2000-step run at half the plan's explicit limit is stable, at twice it is not."""
+    from validation.cases.stiff_membrane import stiff_run_is_stable, stiff_scene
+    p = plan(stiff_scene(solver, "explicit", 2e-9, 10), solvers=[solver], schemes=["explicit"],
+             steps=2)
+    (row,) = p["rows"]
+    (lim,) = [d for d in row["limits"] if d["what"] == "cells[0] (rbc)"]
+    assert lim["kind"] == "estimate"
+    # (the case's FFT walls take a tether stiffness tied to the dt, so they follow each trial)
+    assert stiff_run_is_stable(solver, "explicit", 0.5 * lim["dt_s"])
+    assert not stiff_run_is_stable(solver, "explicit", 2.0 * lim["dt_s"])
+    assert row["largest_planned_dt_s"] == pytest.approx(
+        SAFE_FRACTION * min(d["dt_s"] for d in row["limits"]), rel=1e-12)
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "ibframe.cli", *args], capture_output=True,
+                          text=True, timeout=300, cwd=cwd)
+
+
+def test_run_refuses_a_scene_predicted_unstable_unless_forced(tmp_path):
+    """The seed's red cell at 2e-8 s on the LBM (its explicit limit is 2.9e-9 s): refused
+    before any work, naming time.dt, the cell and a stable dt; with --force it runs."""
+    from validation.cases.stiff_membrane import stiff_scene
+    raw = stiff_scene("lbm", "explicit", 2e-8, 2)
+    path = write_toml(tmp_path / "stiff.toml", raw)
+    r = _cli("run", str(path), "--no-progress", "--output", str(tmp_path / "out"))
+    assert r.returncode != 0
+    line = r.stderr.strip().splitlines()[-1]
+    assert "time.dt = 2e-08 s" in line and "cells[0] (rbc)" in line and "--force" in line
+    lim = ibframe.build(ibframe.load_scene(raw)).model.predicted_unstable()["dt_s"]
+    assert f"at most {0.7 * lim:.3g} s" in line
+    assert not (tmp_path / "out").exists()                 # nothing was written
+    r = _cli("run", str(path), "--no-progress", "--force", "--output", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    assert "exceeds the estimated explicit-IB limit" in r.stderr   # still warned
+
+
+def test_plan_command_prints_and_writes_json(tmp_path):
+    path = write_toml(tmp_path / "c.toml", _channel())
+    out = tmp_path / "plan.json"
+    r = _cli("plan", str(path), "--solvers", "lbm", "--schemes", "explicit", "--steps", "2",
+             "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    p = json.loads(out.read_text())
+    assert len(p["rows"]) == 1 and p["soonest"]["solver"] == "lbm"
+    assert "soonest to the scene's duration: lbm, explicit" in r.stdout
+    bad = _cli("plan", str(path), "--solvers", "lbm,nope")
+    assert bad.returncode != 0 and "--solvers 'lbm,nope'" in bad.stderr
+    assert math.isfinite(p["rows"][0]["at"][0]["seconds_per_step"])
