@@ -269,9 +269,11 @@ def _write_json(result: dict, path: Path) -> str:
     return text
 
 
-def _app_and_options(group: str, args, name, command: str, what: str, usage: str):
+def _app_and_options(group: str, args, name, command: str, what: str, usage: str,
+                     where: "str | None" = None):
     """(the case / benchmark, its validated options, the --json and --png values), or None when
-    only a list or help was asked for (printed here)."""
+    only a list or help was asked for (printed here). ``where``: what errors name (default
+    'COMMAND NAME')."""
     if args.list:
         if name is not None or args.options:
             extra = " ".join([name or ""] + list(args.options)).strip()
@@ -279,7 +281,7 @@ def _app_and_options(group: str, args, name, command: str, what: str, usage: str
         _print_list(group)
         return None
     app = _lookup_app(group, name, command, what)
-    where = f"{command} {name}"
+    where = where or f"{command} {name}"
     values = _flag_values(args.options, where)
     if values.pop("list", False):
         _print_list(group)
@@ -305,7 +307,8 @@ def _cmd_validate(args) -> int:
     from .registry import CASES
 
     got = _app_and_options(CASES, args, args.case, "validate", "case",
-                           "[--json PATH] [--png PATH] [--OPTION VALUE ...]")
+                           "[--json PATH] [--png PATH] [--OPTION VALUE ...]",
+                           where=getattr(args, "where", None))
     if got is None:
         return 0
     case, opts, (json_arg, png_arg) = got
@@ -337,6 +340,13 @@ def _cmd_validate(args) -> int:
     for p in case.figure(res, Path(png_arg) if png_arg else json_path.with_suffix(".png")):
         print(f"wrote {p}")
     return 0
+
+
+def _cmd_compare(args) -> int:
+    """``ibframe compare SCENE ...``: the registered case 'compare' with ``--scene SCENE``."""
+    args.case, args.list, args.where = "compare", False, "compare"
+    args.options = ["--scene", args.scene] + list(args.options)
+    return _cmd_validate(args)
 
 
 def _cmd_bench(args) -> int:
@@ -532,6 +542,17 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("options", nargs=argparse.REMAINDER,
                    help="--json PATH, --png PATH and the case's options (--name value)")
     v.set_defaults(func=_cmd_validate)
+
+    c = sub.add_parser(
+        "compare", help="one scene on several solvers, schemes, grids and dts: error against "
+        "wall seconds, the Pareto front (ibframe validate compare)",
+        description="Run SCENE on each --solvers x --schemes x --resolutions (x --dts) and chart "
+        "each run's error against its wall time; the same as ibframe validate compare --scene "
+        "SCENE (ibframe validate compare --help lists the options).")
+    c.add_argument("scene", help="scene TOML file")
+    c.add_argument("options", nargs=argparse.REMAINDER,
+                   help="--json PATH, --png PATH, --no-progress and the options (--name value)")
+    c.set_defaults(func=_cmd_compare)
 
     e = sub.add_parser(
         "ensemble", help="run N realisations of a scene on Dask and pool their platelets",

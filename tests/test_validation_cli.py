@@ -10,6 +10,7 @@ import json
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +18,8 @@ import ibframe.threads
 from ibframe.cli import main
 from ibframe.errors import SimulationError
 from validation.base import LoadRecord, TRUSTED_OTHER_CORES, case_progress, load_fields
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: argv -> a substring of its one-line error (each found by trying it; see the case modules for
 #: the bounds and why)
@@ -156,6 +159,19 @@ ERRORS = [
     (["validate", "kernel-mobility", "--threads", "99"], "--threads must be a whole number from 0"),
     (["validate", "kernel-mobility", "--kernels", "x,cosine4"],
      "--kernels must be comma-separated delta kernels from: cosine4"),
+    (["validate", "compare", "--scene", "/nonexistent/s.toml"],
+     "--scene must be a scene TOML file that exists"),
+    (["validate", "compare"], "--scene: give the scene file (ibframe compare SCENE)"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--resolutions", "2"],
+     "--resolutions must be comma-separated whole numbers >= 4"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--resolutions", "12,25"],
+     "--resolutions 12: h = W / n = 4.167e-06 m does not divide the scene's length"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--dts", "0"], "--dts must be comma-separated numbers > 0"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--t-end", "0"], "--t-end must be > 0 s"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--threads", "99"], "--threads must be a whole number from 0"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--metric", "speed"], "--metric must be one of"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--reference", "best"], "--reference must be one of"),
+    (["compare", str(ROOT / "examples/poiseuille.toml"), "--solvers", "nope"], "--solvers must be"),
     # benchmarks: sizes, threads, steps, blocks
     (["bench", "lbm", "--size", "-4"], "--size must be a whole number >= 3, got '-4'"),
     (["bench", "lbm", "--size", "2"], "--size must be a whole number >= 3"),
@@ -210,7 +226,8 @@ def test_a_bad_option_is_one_line_before_any_work(argv, expected, tmp_path, monk
     assert rc == 2, (out, err)
     assert out == "" and err.startswith("error: ") and err.count("\n") == 1, err
     assert "Traceback" not in err
-    assert err.startswith(f"error: {argv[0]} {argv[1]}: --"), err   # names the flag
+    head = "compare" if argv[0] == "compare" else f"{argv[0]} {argv[1]}"
+    assert err.startswith(f"error: {head}: --"), err                  # names the flag
     assert expected in err, err
     assert list(tmp_path.iterdir()) == []                             # nothing written
     assert time.perf_counter() - t0 < 10                              # refused, not run
@@ -230,6 +247,9 @@ def test_every_flag_of_every_case_and_benchmark_has_an_error_in_the_table():
             flags = {f.name for f in dataclasses.fields(lookup(group, name).options)} - words
             tried = {a[i][2:].replace("-", "_") for a, _ in ERRORS
                      if a[:2] == [command, name] for i in range(2, len(a), 2)}
+            if name == "compare":            # ibframe compare SCENE --flag value: the same case
+                tried |= {a[i][2:].replace("-", "_") for a, _ in ERRORS
+                          if a[0] == "compare" for i in range(2, len(a), 2)}
             assert flags <= tried, (name, flags - tried)
 
 

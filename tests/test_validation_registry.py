@@ -13,7 +13,7 @@ from validation.base import Case, Integer, options
 
 SEVEN_CASES = {"poiseuille", "couette", "taylor-green", "tether-stability", "stiff-membrane",
                "ellipse-relaxation", "platelet-shear", "rbc-shear", "rbc-stiffness",
-               "rbc-regimes", "kernel-mobility", "cell-free-layer"}
+               "rbc-regimes", "kernel-mobility", "cell-free-layer", "compare"}
 THREE_BENCHMARKS = {"lbm", "fftns", "coupled", "whole-blood"}
 
 #: a refused value for each option name the cases and benchmarks use (each must be refused)
@@ -31,6 +31,7 @@ BAD_VALUES = {
     "strain": "0", "hematocrit": "0.7", "platelets": "-1", "width": "0", "length": "0",
     "sample": "0", "seed": "-1", "solvers": "nope", "presets": "soft", "precisions": "half", "arrangement": "lattice",
     "implicit_dts": "0", "scheme": "nope", "krylov_tolerance": "1",
+    "scene": "/nonexistent/scene.toml", "dts": "0", "metric": "nope", "reference": "nope",
 }
 
 
@@ -65,7 +66,7 @@ def test_the_errors_of_the_issue_are_one_line(capsys):
     err = _one_line_error(capsys, ["validate", "stiff-membrane", "--tau", "4"])
     assert err.startswith("error: validate stiff-membrane: --tau is not an option of this case")
     err = _one_line_error(capsys, ["validate", "nope"])
-    assert err.startswith("error: validate: unknown case 'nope' (available: cell-free-layer, couette,")
+    assert err.startswith("error: validate: unknown case 'nope' (available: cell-free-layer, compare, couette,")
 
 
 @pytest.mark.parametrize("group,command", [(CASES, "validate"), (BENCHMARKS, "bench")])
