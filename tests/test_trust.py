@@ -357,7 +357,8 @@ def test_readme_lists_every_case_and_benchmark():
     from ibframe.registry import BENCHMARKS, CASES, available
     cmds = readme_commands()
     for name in available(CASES):
-        assert any(c.startswith(f"ibframe validate {name} ") for c in cmds), name
+        assert any(c.startswith(f"ibframe validate {name} ")
+                   or (name == "compare" and c.startswith("ibframe compare ")) for c in cmds), name
     for name in available(BENCHMARKS):
         assert any(c.startswith(f"ibframe bench {name}") for c in cmds), name
 
@@ -374,11 +375,16 @@ def test_readme_command_parses(cmd, tmp_path):
     if args.command == "run":
         over = list(args.set or [])
         ibframe.build(load_scene(ROOT / args.scene, overrides=over, solver=args.solver))
-    elif args.command in ("validate", "bench"):
-        group = CASES if args.command == "validate" else BENCHMARKS
-        name = args.case if args.command == "validate" else args.name
+    elif args.command == "plan":
+        load_scene(ROOT / args.scene, overrides=list(args.set or []))
+    elif args.command in ("validate", "bench", "compare"):
+        group = BENCHMARKS if args.command == "bench" else CASES
+        name = {"validate": getattr(args, "case", None), "bench": getattr(args, "name", None),
+                "compare": "compare"}[args.command]
         app = lookup(group, name)
         values = ibframe.cli._flag_values(args.options, cmd)
+        if args.command == "compare":
+            values["scene"] = str(ROOT / args.scene)
         for k in ("json", "png", "no_progress"):
             values.pop(k, None)
         app.parse(values)
@@ -424,7 +430,7 @@ def test_readme_synopsis_matches_the_cli():
         syn = " ".join(lines[name])
         named = set(re.findall(r"(--[a-z][a-z-]*)", syn))
         assert have <= named, (name, have - named)
-        if name not in ("validate", "bench"):        # they also take the case's own options
+        if name not in ("validate", "bench", "compare"):   # they take the case's options too
             assert named <= have, (name, named - have)
     assert "--version" in lines
 
