@@ -125,3 +125,28 @@ def test_plan_command_prints_and_writes_json(tmp_path):
     bad = _cli("plan", str(path), "--solvers", "lbm,nope")
     assert bad.returncode != 0 and "--solvers 'lbm,nope'" in bad.stderr
     assert math.isfinite(p["rows"][0]["at"][0]["seconds_per_step"])
+
+
+def test_bisection_finds_the_known_limit_of_a_stiff_spring():
+    """The stability bisection (validation.cases._common.log_bisect) on a synthetic stiff
+    spring: a mass m on a spring k stepped by symplectic (semi-implicit) Euler, v += -dt k/m x,
+    x += dt v, is stable exactly for dt < 2 / omega, omega = sqrt(k / m) (the eigenvalues of its
+    step matrix leave the unit circle there). The trial: 2000 steps from x = 1, stable while |x|
+    stays below 10. Ten halvings in log dt between 1e-6 and 1 s bracket 2 / omega = 2e-3 s to
+    within a factor (1e6)^(1/1024) = 1.0136."""
+    from validation.cases._common import log_bisect
+    k, m = 1e6, 1.0
+    exact = 2.0 / math.sqrt(k / m)
+
+    def stable(dt):
+        x, v = 1.0, 0.0
+        for _ in range(2000):
+            v -= dt * k / m * x
+            x += dt * v
+            if abs(x) > 10.0:
+                return False
+        return True
+
+    a, b = log_bisect(stable, 1e-6, 1.0, 10)
+    assert a < exact <= b * (1 + 1e-12)
+    assert b / a == pytest.approx(1e6 ** (1 / 1024), rel=1e-9)

@@ -31,7 +31,7 @@ BAD_VALUES = {
     "strain": "0", "hematocrit": "0.7", "platelets": "-1", "width": "0", "length": "0",
     "sample": "0", "seed": "-1", "solvers": "nope", "presets": "soft", "precisions": "half", "arrangement": "lattice",
     "implicit_dts": "0", "scheme": "nope", "krylov_tolerance": "1",
-    "scene": "/nonexistent/scene.toml", "dts": "0", "metric": "nope", "reference": "nope",
+    "shear_moduli": "0", "platelet_stiffnesses": "-1", "scene": "/nonexistent/scene.toml", "dts": "0", "metric": "nope", "reference": "nope",
 }
 
 

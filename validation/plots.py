@@ -3,6 +3,7 @@ stiff membrane's stable dt against stiffness.
 Axes in physical units."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -129,6 +130,56 @@ def plot_stiff_membrane(result: dict, path) -> Path:
     ax.set_ylabel("largest stable dt [s] (triangle: at least, every trial stable)")
     ax.set_title(f"{result['solver']}: stiff red cell at h = {result['h_m'] * 1e6:.3g} um in "
                  f"shear, {result['steps_per_trial']}-step trials", fontsize=9)
+    return _finish(plt, fig, ax, path)
+
+
+def plot_stability_map(result: dict, path) -> Path:
+    """The largest stable dt [s] of every search of ``ibframe validate stiff-membrane`` against
+    the cell's stiffness E + E_B pi^2 / ds^2 [N/m] (E the linearised tension stiffness the
+    estimate uses, the second term the bending stiffness it leaves out; ds the marker spacing):
+    one colour per IB scheme, one marker per modulus varied (area K, shear G, bending E_B,
+    platelet S); lower bounds (every trial stable) as triangles up. Beside them the explicit law
+    dt = c sqrt(rho h^3 / E) with c the median over the explicit rows whose bending term is
+    below a tenth of E, and Crowl & Fogelson's operating point (Table I, dt = 2e-8 s) as a
+    star."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), dpi=120)
+    rows = result["results"]
+    marks = {"area": "o", "shear": "s", "bending": "D", "platelet": "P"}
+    colours = {}
+    for r in rows:
+        col = colours.setdefault(r["scheme"], f"C{len(colours)}")
+        m = r.get("modulus", "area")
+        x = r["E_N_m"] + r.get("bending_N_m", 0.0)
+        lower = r["bracket"][1] is None
+        ax.loglog([x], [r["dt_max_s"]], "^" if lower else marks[m], color=col,
+                  ms=10 if lower else 6, mfc="none" if lower else col)
+    for scheme, col in colours.items():
+        ax.plot([], [], "o", color=col, label=scheme)
+    for m, mk in marks.items():
+        if any(r.get("modulus", "area") == m for r in rows):
+            ax.plot([], [], mk, color="0.3", mfc="none", label={
+                "area": "varying K", "shear": "varying G", "bending": "varying E_B",
+                "platelet": "platelet S"}[m])
+    fit = [r["c_inertial"] for r in rows if r["scheme"] == "explicit"
+           and r["bracket"][1] is not None and r.get("bending_N_m", 0.0) < 0.1 * r["E_N_m"]]
+    if fit:
+        c = float(np.median(fit))
+        xs = np.array(sorted(r["E_N_m"] + r.get("bending_N_m", 0.0) for r in rows))
+        scale = rows[0]["sqrt_rho_h3_over_E_s"] * math.sqrt(rows[0]["E_N_m"])   # sqrt(rho h^3)
+        ax.loglog(xs, c * scale / np.sqrt(xs), "k--", lw=0.8,
+                  label=f"explicit law {c:.3g} sqrt(rho h^3 / E)")
+    seed = [r for r in rows if r.get("modulus", "area") == "area" and
+            abs(r.get("value", r.get("K_dyn_cm", 0)) - 500.0) < 1e-9]
+    if seed:
+        ax.plot([seed[0]["E_N_m"] + seed[0].get("bending_N_m", 0.0)], [result["seed_dt_s"]], "*",
+                color="k", ms=14, label="Crowl & Fogelson's operating point")
+    ax.set_xlabel("stiffness E + E_B pi^2 / ds^2 [N/m]")
+    ax.set_ylabel("largest stable dt [s] (triangle: at least)")
+    ax.set_title(f"{result['solver']}: stability map at h = {result['h_m'] * 1e6:.3g} um, "
+                 f"{result['steps_per_trial']}-step trials", fontsize=9)
     return _finish(plt, fig, ax, path)
 
 

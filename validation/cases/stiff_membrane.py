@@ -20,6 +20,7 @@ from ibframe.simulation import build
 
 from ..base import (Case, Integer, Reals, SchemeNames, SolverName, all_schemes, options,
                     plan_steps)
+from .rbc_shear import _optional
 from ._common import (CF2010_H, CF2010_SHEAR_RATE, check_scenes, log_bisect, shear_cell_scene,
                       stokes_if_needed, trial_outcome)
 
@@ -54,15 +55,25 @@ class Options:
     area_moduli: Reals(gt=0, unit="dyn/cm", example="500,100,20,4") = (500.0,)
     """Red-cell area moduli K [dyn/cm], one search each (the chart's curves), e.g.
     500,100,20,4. Default 500 (Crowl & Fogelson's Table I)."""
+    shear_moduli: _optional(Reals(gt=0, unit="dyn/cm", example="6e-3,6,600")) = None
+    """Red-cell shear moduli G [dyn/cm], one search each at Table I's K and E_B (the stability
+    map over G). Default: none."""
+    bending_moduli: _optional(Reals(gt=0, unit="dyn cm", example="2e-12,1e-9,1e-7")) = None
+    """Red-cell bending moduli E_B [dyn cm], one search each at Table I's G and K (the map over
+    E_B: where bending, left out of the estimate, takes over). Default: none."""
+    platelet_stiffnesses: _optional(Reals(gt=0, unit="dyn/cm", example="0.1,10,1000")) = None
+    """Platelet Hooke stiffnesses S [dyn/cm] (Table II's E_B), one search each with a platelet
+    instead of the red cell. Default: none."""
 
 
-def stiff_scene(solver, scheme, dt, steps, area_modulus=None):
+def stiff_scene(solver, scheme, dt, steps, area_modulus=None, cell=None):
     """The red cell of Crowl & Fogelson 2010 in a 10 um Couette box at 1100 1/s, ``steps`` steps
     of dt [s]. ``area_modulus``: a scene string, e.g. '1e-1 dyn/cm'; None (the default): the
-    paper's Table I value, as ``structures.membrane.RBC_DEFAULTS`` gives every rbc. A scheme
+    paper's Table I value, as ``structures.membrane.RBC_DEFAULTS`` gives every rbc; ``cell``: the
+    cell's scene table instead of the red cell (e.g. a platelet with its stiffness). A scheme
     that needs a fluid step linear in the force (``implicit``) gets the FFT solver in Stokes
     mode (the explicit schemes keep the case's Navier-Stokes set-up)."""
-    cell = {"kind": "rbc"}
+    cell = dict(cell) if cell is not None else {"kind": "rbc"}
     if area_modulus is not None:
         cell["area_modulus"] = area_modulus
     raw = shear_cell_scene("stiff_rbc", solver, CF2010_SHEAR_RATE, dt, steps * dt, cell,
@@ -77,12 +88,12 @@ def _build(scene: dict):
 
 
 def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus=None, label=None,
-                        why=None) -> bool:
+                        why=None, cell=None) -> bool:
     """A single red cell (:func:`stiff_scene`) in shear (1100 1/s) at h = 1/7 um: stable if
     ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %
     (:func:`validation.cases._common.trial_outcome`). ``why``: a dict that gets, at key dt, the
     reason a trial failed."""
-    reason = trial_outcome(stiff_scene(solver, scheme, dt, steps, area_modulus), label)
+    reason = trial_outcome(stiff_scene(solver, scheme, dt, steps, area_modulus, cell), label)
     if reason is not None and why is not None:
         why[dt] = reason
     return reason is None
@@ -103,9 +114,10 @@ def run(o: Options) -> dict:
     scheme's name."""
     solver, steps = o.solver, o.steps
     rows = []
-    plan_steps(len(o.area_moduli) * len(o.schemes) * (1 + o.iterations) * steps)
-    for K in o.area_moduli:
-        rows += _search(o, solver, steps, f"{K!r} dyn/cm", K)
+    sweeps = list(_sweeps(o))
+    plan_steps(len(sweeps) * len(o.schemes) * (1 + o.iterations) * steps)
+    for modulus, value, cell in sweeps:
+        rows += _search(o, solver, steps, modulus, value, cell)
     first = rows[0]
     # the keys seed_dt_* name Crowl & Fogelson's dt (kept: the README and earlier outputs use them)
     return {"case": "stiff-membrane", "solver": solver, "h_m": CF2010_H, "seed_dt_s": CF2010_DT,
@@ -117,21 +129,41 @@ def run(o: Options) -> dict:
                            "area_moduli_dyn_cm": list(o.area_moduli)}}
 
 
-def _search(o: Options, solver: str, steps: int, K: str, K_value: float) -> list:
-    """The rows of one area modulus ``K`` (a scene string), one per scheme."""
-    sim = _build(stiff_scene(solver, o.schemes[0], CF2010_DT, steps, K))
+#: the moduli a search can vary: option -> (row name, scene key, unit, cell kind)
+SWEEPS = {"area_moduli": ("area", "area_modulus", "dyn/cm", "rbc"),
+          "shear_moduli": ("shear", "shear_modulus", "dyn/cm", "rbc"),
+          "bending_moduli": ("bending", "bending_modulus", "dyn*cm", "rbc"),
+          "platelet_stiffnesses": ("platelet", "stiffness", "dyn/cm", "platelet")}
+
+
+def _sweeps(o: Options):
+    """(modulus name, value, the cell's scene table) of every search, the area moduli first."""
+    for opt, (name, key, unit, kind) in SWEEPS.items():
+        for v in getattr(o, opt) or ():
+            yield name, v, {"kind": kind, key: f"{v!r} {unit}"}
+
+
+def _search(o: Options, solver: str, steps: int, modulus: str, value: float, cell: dict) -> list:
+    """The rows of one cell (``modulus`` = ``value``, the rest Table I / II), one per scheme."""
+    sim = _build(stiff_scene(solver, o.schemes[0], CF2010_DT, steps, cell=cell))
     E = float(sim.cells.stiffness()[0])
+    c0 = sim.cells.cells[0]
+    ds = c0.spacing
+    bending = float(c0.bending_modulus * math.pi ** 2 / ds ** 2)
     scale = sim.scene.fluid.viscosity * CF2010_H / E
     inertial = math.sqrt(sim.scene.fluid.density * CF2010_H ** 3 / E)
-    common = {"K_dyn_cm": K_value, "E_N_m": E, "mu_h_over_E_s": scale,
-              "sqrt_rho_h3_over_E_s": inertial}
+    common = {"modulus": modulus, "value": value, "cell": cell, "E_N_m": E,
+              "bending_N_m": bending, "mu_h_over_E_s": scale, "sqrt_rho_h3_over_E_s": inertial}
+    if modulus == "area":
+        common["K_dyn_cm"] = value
+    label = f"{modulus}={value:g}"
     rows = []
     for scheme in o.schemes:
         why = {}
 
         def stable(dt, scheme=scheme, why=why):
-            return stiff_run_is_stable(solver, scheme, dt, steps, K,
-                                       label=f"{solver} {scheme} K={K} dt={dt:.3g}", why=why)
+            return stiff_run_is_stable(solver, scheme, dt, steps, cell=cell,
+                                       label=f"{solver} {scheme} {label} dt={dt:.3g}", why=why)
         if stable(CF2010_DT):
             a, b = CF2010_DT, None
             while a * UP <= UP_MAX_DT * (1 + 1e-9):
@@ -156,8 +188,15 @@ def _search(o: Options, solver: str, steps: int, K: str, K_value: float) -> list
     return rows
 
 
+def _what(r: dict) -> str:
+    m = r.get("modulus", "area")
+    unit = SWEEPS[next(k for k, v in SWEEPS.items() if v[0] == m)][2]
+    sym = {"area": "K", "shear": "G", "bending": "E_B", "platelet": "platelet S"}[m]
+    return f"{sym} = {r.get('value', r.get('K_dyn_cm', 500.0)):g} {unit.replace('*', ' ')}"
+
+
 def summary(result: dict) -> list[str]:
-    return [f"  {result['solver']}, K = {r.get('K_dyn_cm', 500.0):g} dyn/cm, scheme "
+    return [f"  {result['solver']}, {_what(r)}, scheme "
             f"{r['scheme']}: largest stable dt "
             + ("at least " if r["bracket"][1] is None else "")
             + f"{r['dt_max_s']:.3g} s = {r['c_inertial']:.3g} sqrt(rho h^3 / E) = {r['c']:.3g} "
@@ -171,8 +210,17 @@ def figure(result: dict, path) -> list:
     """The largest stable dt against the area modulus, one curve per scheme (a lower bound, a
     triangle up, where every trial up to the search's cap was stable), beside Crowl & Fogelson's
     dt and the explicit law's slope K^-1/2."""
-    from ..plots import plot_stiff_membrane
-    return [plot_stiff_membrane(result, path)]
+    from ..plots import plot_stability_map, plot_stiff_membrane
+    rows = result["results"]
+    out = []
+    if any(r.get("modulus", "area") == "area" for r in rows):
+        out.append(plot_stiff_membrane({**result, "results": [
+            r for r in rows if r.get("modulus", "area") == "area"]}, path))
+    if any(r.get("modulus", "area") != "area" for r in rows) or not out:
+        from pathlib import Path
+        p = Path(path)
+        out.append(plot_stability_map(result, p.with_name(p.stem + "_map.png") if out else p))
+    return out
 
 
 CASE = Case("stiff-membrane", "largest stable dt per IB scheme with Crowl & Fogelson's stiff "
