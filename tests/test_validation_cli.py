@@ -162,6 +162,13 @@ ERRORS = [
     (["validate", "stiff-membrane", "--shear-moduli", "0"], "numbers > 0 dyn/cm"),
     (["validate", "stiff-membrane", "--bending-moduli", "-1"], "numbers > 0 dyn cm"),
     (["validate", "stiff-membrane", "--platelet-stiffnesses", "0,1"], "numbers > 0 dyn/cm"),
+    (["validate", "near-wall", "--gaps", "0"], "--gaps must be comma-separated numbers > 0 um"),
+    (["validate", "near-wall", "--gaps", "9"], "--gaps 9: the cell would reach 11 um, past the channel's middle"),
+    (["validate", "near-wall", "--resolutions", "20"], "--resolutions 20: h = 0.8 um is coarser than a quarter"),
+    (["validate", "near-wall", "--shear-rate", "0"], "--shear-rate must be a number > 0"),
+    (["validate", "near-wall", "--strain", "0"], "--strain must be a number > 0"),
+    (["validate", "near-wall", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "near-wall", "--solvers", "lbm,nope"], "--solvers must be"),
     (["validate", "compare", "--scene", "/nonexistent/s.toml"],
      "--scene must be a scene TOML file that exists"),
     (["validate", "compare"], "--scene: give the scene file (ibframe compare SCENE)"),
@@ -244,7 +251,7 @@ def test_every_flag_of_every_case_and_benchmark_has_an_error_in_the_table():
     from ibframe.registry import BENCHMARKS, CASES, available, lookup
     words = {"solver", "fluid", "collision", "precision", "schemes", "advection",
              "resolutions_only", "with_force", "quick", "preset", "delta", "kernels", "arrangement",
-             "measure_stability"}
+             "measure_stability", "kind"}
     for group, command in ((CASES, "validate"), (BENCHMARKS, "bench")):
         for name in available(group):
             flags = {f.name for f in dataclasses.fields(lookup(group, name).options)} - words
