@@ -60,3 +60,31 @@ def test_a_rerun_of_rbc_regimes_reads_its_runs_back(tmp_path, monkeypatch):
         assert a["regime"] == b["regime"]
         assert a["turned_deg"] == pytest.approx(b["turned_deg"], rel=0, abs=0)
         assert a["steps"] == b["steps"]
+
+
+def test_regime_map_lists_the_points_the_solvers_classify_differently(tmp_path):
+    """validation/regime_map.py: two synthetic results, one point differs; the figure is
+    written and the disagreement printed."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from validation import regime_map
+
+    def res(solver, regimes):
+        return {"case": "rbc-regimes", "solver": solver, "sui_transition_dyn_cm": 3e-11,
+                "runs": [{"bending_modulus_dyn_cm": eb, "shear_rate_1_s": 1200.0, "regime": r}
+                         for eb, r in zip((2e-12, 1e-10), regimes)]}
+    a, b = res("lbm", ("tank-treading", "tumbling")), res("fftns", ("tank-treading",
+                                                                  "tank-treading"))
+    assert regime_map.disagreements([a, b]) == [(1e-10, 1200.0, {"lbm": "tumbling",
+                                                                  "fftns": "tank-treading"})]
+    pa, pb = tmp_path / "a.json", tmp_path / "b.json"
+    pa.write_text(json.dumps(a))
+    pb.write_text(json.dumps(b))
+    r = subprocess.run([sys.executable, str(Path(regime_map.__file__)), str(pa), str(pb),
+                        "--png", str(tmp_path / "m.png")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "E_B = 1e-10 dyn cm, 1200 1/s: lbm tumbling, fftns tank-treading" in r.stdout
+    assert (tmp_path / "m.png").stat().st_size > 5000
