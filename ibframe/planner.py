@@ -40,17 +40,12 @@ def flow_numbers(scene) -> dict:
     """The scene's characteristic flow numbers (module docstring), SI: ``shear_rate_1_s``
     (largest |du/dy| of the developed profile; None without an analytic profile), ``u_max_m_s``
     (the drive's estimate), ``reynolds`` (rho u_max W / mu)."""
-    from .flow import channel_profile, drive_of
+    from .flow import analytic_ux, drive_of
     dom, fl = scene.domain, scene.fluid
-    d = drive_of(scene)
-    gamma = None
-    if dom.y_boundary == "walls" and scene.flow.drive != "body_force":
-        y = np.linspace(0.0, dom.width, 401)
-        u = channel_profile(y, math.inf, dom.width, fl.viscosity, fl.density,
-                            G=d.body_force[0], u_bottom=d.walls.bottom_velocity[0],
-                            u_top=d.walls.top_velocity[0])
-        gamma = float(np.max(np.abs(np.gradient(u, y))))
-    u_max = d.u_max
+    u_max = drive_of(scene).u_max
+    y = np.linspace(0.0, dom.width, 401)
+    u = analytic_ux(scene, y, math.inf)           # the steady profile; None without walls
+    gamma = None if u is None else float(np.max(np.abs(np.gradient(u, y))))
     return {"shear_rate_1_s": gamma, "u_max_m_s": float(u_max),
             "reynolds": float(fl.density * u_max * dom.width / fl.viscosity)}
 

@@ -129,10 +129,8 @@ def _variant(base: dict, o: Options, solver: str, scheme: str, n: int, dt: "floa
     raw["ib"] = dict(raw.get("ib", {}), scheme=scheme)
     raw["machine"] = dict(raw.get("machine", {}), threads=o.threads)
     raw["output"] = dict(raw.get("output", {}), fields=[])
-    raw["checkpoint"] = dict(raw.get("checkpoint", {}), interval=None) \
-        if "checkpoint" in raw else raw.get("checkpoint")
-    if raw["checkpoint"] is None:
-        raw.pop("checkpoint")
+    if "checkpoint" in raw:
+        raw["checkpoint"] = dict(raw["checkpoint"], interval=None)
     if o.t_end is not None:
         raw["time"] = dict(raw.get("time", {}), duration=f"{o.t_end!r} s")
     raw = stokes_if_needed(raw, solver, scheme)

@@ -81,8 +81,7 @@ def grid_dt(o: Options, n: int) -> tuple[float, str]:
     W = SIZES[o.kind][0]
     picks = [cm.capped_dt(_scene(o, s, n, max(o.gaps), 1e-9), s, W / n,
                           wall_speed=o.shear_rate * W) for s in o.solvers]
-    dt, why = min(picks)
-    return dt, why
+    return min(picks)
 
 
 def check(o: Options) -> None:
