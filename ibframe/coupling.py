@@ -10,6 +10,11 @@ on the grid the fluid solver exposes for IB work (for a wall-bounded solver: its
 kernel's :attr:`~ibframe.delta.DeltaKernel.wall_rows` rows beyond each wall). The two operators
 are adjoint: sum_ij f.u h^2 = sum_k F_k.U_k. The numba kernels live in :mod:`ibframe._kernels`;
 this class checks inputs, owns the buffers and holds the stencil compiled for its kernel.
+
+On a staggered (MAC) grid (``staggered=True``) each component lives on its own faces: u_x and
+f_x at (x0 - h/2 + i h, y0 + j h), u_y and f_y at (x0 + i h, y0 - h/2 + j h), so each component
+is spread and interpolated with the stencils of its own face grid (Peskin 2002, Acta Numerica,
+section 9: the same eq. 8 and 9 per component; the adjointness holds per component).
 """
 from __future__ import annotations
 
@@ -35,6 +40,16 @@ class Stencil:
         self.n = n
 
 
+class StaggeredStencil:
+    """The stencils of one set of positions on the two face grids of a MAC grid: ``x`` (u_x's
+    faces) and ``y`` (u_y's faces), each a :class:`Stencil`."""
+
+    __slots__ = ("x", "y", "n")
+
+    def __init__(self, sx: Stencil, sy: Stencil):
+        self.x, self.y, self.n = sx, sy, sx.n
+
+
 class IBCoupling:
     """Spreading and interpolation on one :class:`IBGrid` with one delta kernel.
 
@@ -43,31 +58,54 @@ class IBCoupling:
     grid : the solver's IB grid.
     delta : a registered kernel name or a :class:`DeltaKernel`.
     dtype : dtype of the Eulerian force buffer (the solver's precision).
+    staggered : the solver's velocity is on a MAC grid (module docstring; the grid's nodes are
+        its cell centres, and y must be periodic).
     """
 
-    def __init__(self, grid: IBGrid, delta: "str | DeltaKernel" = "cosine4", dtype=np.float64):
+    def __init__(self, grid: IBGrid, delta: "str | DeltaKernel" = "cosine4", dtype=np.float64,
+                 staggered: bool = False):
         self.grid = grid
+        self.staggered = bool(staggered)
+        if self.staggered:
+            if not grid.periodic_y:
+                raise ValueError("a staggered IB grid must be periodic in y")
+            # the face grids' origins: u_x half a cell left of the centres, u_y half a cell below
+            self._origins = ((grid.x0 - 0.5 * grid.h, grid.y0), (grid.x0, grid.y0 - 0.5 * grid.h))
+            self._force_y = grid.zeros(2, dtype)
         self.delta = get_delta(delta) if isinstance(delta, str) else delta
         self.dtype = np.dtype(dtype)
         self._force = grid.zeros(2, self.dtype)
         self._stencil = _kernels.stencil_kernel(self.delta)
         self._stencils: dict = {}
 
-    def stencil(self, X: np.ndarray, slot: int = 0) -> Stencil:
+    def stencil(self, X: np.ndarray, slot: int = 0) -> "Stencil | StaggeredStencil":
         """Stencils of the markers X (N, 2) [m], checked: raises SimulationError naming the first
         marker that is non-finite or whose stencil leaves the channel (walls). The result lives in
         buffer ``slot`` (0 or 1, reused across calls: a scheme that needs two sets of positions
-        at once uses both)."""
+        at once uses both). On a staggered grid, a :class:`StaggeredStencil`."""
         if X.ndim != 2 or X.shape[1] != 2:
             raise ValueError(f"marker positions must have shape (N, 2), got {X.shape}")
         X = np.ascontiguousarray(X, dtype=np.float64)
-        st = self._stencils.get(slot)
-        if st is None or st.n != X.shape[0]:
-            st = self._stencils[slot] = Stencil(X.shape[0], self.delta.support)
         g = self.grid
+        if self.staggered:
+            pair = []
+            for c, (x0, y0) in enumerate(self._origins):
+                st = self._buffer((slot, c), X.shape[0])
+                bad = self._stencil(X, g.h, x0, y0, True, g.nx, g.ny, st.W, st.I)
+                if bad >= 0:
+                    self._raise_bad_marker(X, bad)
+                pair.append(st)
+            return StaggeredStencil(*pair)
+        st = self._buffer(slot, X.shape[0])
         bad = self._stencil(X, g.h, g.x0, g.y0, g.periodic_y, g.nx, g.ny, st.W, st.I)
         if bad >= 0:
             self._raise_bad_marker(X, bad)
+        return st
+
+    def _buffer(self, key, n: int) -> Stencil:
+        st = self._stencils.get(key)
+        if st is None or st.n != n:
+            st = self._stencils[key] = Stencil(n, self.delta.support)
         return st
 
     def _raise_bad_marker(self, X: np.ndarray, k: int) -> None:
@@ -109,8 +147,13 @@ class IBCoupling:
         if F.shape != (st.n, 2):
             raise ValueError(f"forces must have shape ({st.n}, 2), got {F.shape}")
         g = self.grid
-        _kernels.spread_stencil(st.W, st.I, F, out, 1.0 / (g.h * g.h), self.delta.support, False,
-                                numba.get_num_threads())
+        args = (1.0 / (g.h * g.h), self.delta.support, False, numba.get_num_threads())
+        if self.staggered:    # each component on its faces: f_x from the x stencils, f_y the y
+            _kernels.spread_stencil(st.x.W, st.x.I, F, out, *args)
+            _kernels.spread_stencil(st.y.W, st.y.I, F, self._force_y, *args)
+            out[1] = self._force_y[1]
+            return out
+        _kernels.spread_stencil(st.W, st.I, F, out, *args)
         return out
 
     def interpolate(self, u: np.ndarray, X: np.ndarray, out: "np.ndarray | None" = None,
@@ -127,5 +170,11 @@ class IBCoupling:
             raise ValueError(f"u must have shape {(2,) + self.grid.shape}, got {u.shape}")
         if out is None:
             out = np.empty((st.n, 2), dtype=np.float64)
+        if self.staggered:    # U_x from the x-faces' stencils, U_y from the y-faces'
+            _kernels.interpolate_stencil(st.x.W, st.x.I, u, self.delta.support, out)
+            uy = np.empty_like(out)
+            _kernels.interpolate_stencil(st.y.W, st.y.I, u, self.delta.support, uy)
+            out[:, 1] = uy[:, 1]
+            return out
         _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out)
         return out

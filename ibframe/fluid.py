@@ -66,6 +66,10 @@ class FluidSolver(abc.ABC):
     #: precision of the arrays on :attr:`ib_grid` (the force it takes, the velocity it gives):
     #: the coupling allocates its force buffer in it
     dtype: np.dtype = np.dtype(np.float64)
+    #: whether the velocity and force arrays are on a staggered (MAC) grid: component 0 on the
+    #: x-faces half a cell left of :attr:`ib_grid`'s nodes, component 1 on the y-faces half a
+    #: cell below (the coupling then spreads and interpolates each on its own faces)
+    staggered: bool = False
     ib_grid: IBGrid
     dt: float
     t: float = 0.0

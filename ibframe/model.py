@@ -67,7 +67,8 @@ class Model:
         self.warnings = list(self.solver.warnings())
         if self.solver.numba_threads is not None:
             set_threads(self.solver.numba_threads)
-        self.coupling = IBCoupling(self.solver.ib_grid, scene.ib.delta, dtype=self.solver.dtype)
+        self.coupling = IBCoupling(self.solver.ib_grid, scene.ib.delta, dtype=self.solver.dtype,
+                                   staggered=self.solver.staggered)
         self.structures = structures if structures is not None else StructureSet()
         self.rng = np.random.default_rng(scene.seed)
         g = self.solver.ib_grid

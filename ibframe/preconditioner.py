@@ -86,12 +86,30 @@ class GridMobility:
 
     def block(self, stencil, lo: int, hi: int) -> np.ndarray:
         """Dense (2n, 2n) mobility [m/s per N/m] of markers lo..hi-1 of ``stencil`` (from
-        :meth:`ibframe.coupling.IBCoupling.stencil`), rows/columns in ravel order
-        (2 k + component)."""
+        :meth:`ibframe.coupling.IBCoupling.stencil`; on a staggered grid each component's
+        stencils on its own faces), rows/columns in ravel order (2 k + component)."""
+        ny, nx = self.shape
+        n = hi - lo
+        # per component the weights (n, |U|) over the nodes U its stencils touch: one set on a
+        # collocated grid, each component's own faces on a staggered one (the table G is in
+        # array-index offsets, which is translation invariant on both)
+        pair = (stencil.x, stencil.y) if hasattr(stencil, "x") else (stencil, stencil)
+        sides = [self._weights(st.W[:, lo:hi], st.I[:, lo:hi]) for st in pair]
+        M = np.empty((n, 2, n, 2))
+        for r in range(2):
+            Wr, (rj, ri) = sides[r]
+            for c in range(2):
+                Wc, (cj, ci) = sides[c]
+                flat = ((rj[:, None] - cj[None, :]) % ny) * nx + (ri[:, None] - ci[None, :]) % nx
+                H = Wr @ self.G[r, c].ravel()[flat]            # (n, |U_c|)
+                M[:, r, :, c] = (Wc @ H.T).T
+        return M.reshape(2 * n, 2 * n) / (self.h * self.h)
+
+    def _weights(self, W, I):
+        """(sparse (n, |U|) weights, (rows, columns) of the nodes U) of the stencils W, I."""
         S = self.support
         ny, nx = self.shape
-        W, I = stencil.W[:, lo:hi], stencil.I[:, lo:hi]
-        n = hi - lo
+        n = W.shape[1]
         a = np.arange(S)
         cols = (I[0][:, None] + a[None, :]) % nx                      # (n, S)
         rows = (I[1][:, None] + a[None, :]) % ny
@@ -100,14 +118,7 @@ class GridMobility:
         U, inv = np.unique(node, return_inverse=True)
         Wd = scipy.sparse.csr_matrix((wgt.ravel(), (np.repeat(np.arange(n), S * S),
                                                     inv.ravel())), shape=(n, U.size))
-        uj, ui = U // nx, U % nx
-        flat = ((uj[:, None] - uj[None, :]) % ny) * nx + (ui[:, None] - ui[None, :]) % nx
-        M = np.empty((n, 2, n, 2))
-        for r in range(2):
-            for c in range(2):
-                H = Wd @ self.G[r, c].ravel()[flat]            # (n, |U|)
-                M[:, r, :, c] = (Wd @ H.T).T
-        return M.reshape(2 * n, 2 * n) / (self.h * self.h)
+        return Wd, (U // nx, U % nx)
 
 
 def body_ranges(structures) -> list:

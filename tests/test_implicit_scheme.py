@@ -174,14 +174,19 @@ def _dense_system(sim):
     return X, st, np.array(M).T, np.array(J).T
 
 
-def test_the_mobility_preconditioners_blocks_are_the_exact_systems_blocks():
+@pytest.mark.parametrize("grid", ["collocated", "mac"])
+def test_the_mobility_preconditioners_blocks_are_the_exact_systems_blocks(grid):
     """The seed's red cell between tethered walls (70 x 70 box, Stokes), after 3 implicit
     steps: each body's mobility block from the grid Green's function (two fluid responses in all)
     equals the block of S* L S built column by column (1e-12 of its largest entry: it is exact,
     not an approximation), and the coloured-difference Jacobian blocks equal J's blocks built
-    column by column (1e-9); J couples no two bodies."""
+    column by column (1e-9); J couples no two bodies. On the FFT solver's collocated grid and
+    on its staggered one (each component's stencils on its own faces)."""
     from ibframe.preconditioner import BlockMobilityPreconditioner, GridMobility, body_ranges
-    sim = _build(stiff_scene("fftns", "implicit", 1e-7, 3))
+    raw = stiff_scene("fftns", "implicit", 1e-7, 3)
+    raw["fftns"] = dict(raw.get("fftns", {}), grid=grid)
+    sim = _build(raw)
+    assert sim.solver.staggered == (grid == "mac")
     sim.model.step(3)
     X, st, M, J = _dense_system(sim)
     ranges = body_ranges(sim.structures)

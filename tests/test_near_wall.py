@@ -40,3 +40,19 @@ def test_differences_are_the_runs_own(result):
     a, b = _run(result, "fftns", 5.0), _run(result, "lbm", 5.0)
     assert d["velocity_relative_difference"] == pytest.approx(
         a["velocity_m_s"] / b["velocity_m_s"] - 1, rel=1e-12)
+
+
+def test_the_verdict_reads_the_finest_grid_against_the_stated_bounds():
+    """Rotation and drift within near_wall.ALIKE at every gap of the finest grid; translation
+    alike from the smallest gap beyond which every gap is within 5 %."""
+    def d(n, gap, vel, rot, drift):
+        return {"solver": "fftns", "against": "lbm", "n_across": n, "gap_um": gap,
+                "velocity_relative_difference": vel, "rotation_relative_difference": rot,
+                "drift_difference_m": drift}
+    r = {"differences": [d(32, 0.5, -0.6, -0.4, 1e-7), d(64, 0.5, -0.08, 0.003, 1e-8),
+                         d(64, 1.0, -0.04, 0.005, -2e-8), d(64, 5.0, -0.01, 0.004, 0.0)]}
+    (line,) = near_wall.verdict(r)
+    assert line == ("fftns against lbm at 64 across: rotation within 0.5% (alike), lateral drift "
+                    "within 0.020 um (alike), translation within 5% from a gap of 1 um")
+    r["differences"][2]["rotation_relative_difference"] = 0.06
+    assert "rotation within 6.0% (NOT alike)" in near_wall.verdict(r)[0]

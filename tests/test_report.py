@@ -32,3 +32,13 @@ def test_report_gathers_summaries_figures_and_failures(tmp_path):
     assert "![poiseuille](./poiseuille.png)" in text
     assert "Failed: error: validate couette: --x is not an option" in text
     assert "| total | | 14 s |" in text
+    assert "| poiseuille | lbm | profile error, 8 across (explicit) | 2.00e-02 in 0.5 s | 12.5 s |" in text
+
+
+def test_headline_rows_of_a_convergence_study_and_the_fft_grid_ratios():
+    rows = report.headline({"case": "couette", "solver": "fftns", "h": [2e-6, 1e-6],
+                            "errors": [0.1, 0.05], "observed_order": 1.0})
+    assert rows == [("fftns", "finest-grid L2 error (h = 1e-06 m), order", "5.00e-02, 1.00")]
+    rows = report.headline({"case": "fft-grid", "mac_over_collocated": {"x": [0.5, None]}})
+    assert rows == [("fftns mac / collocated", "x", "0.5, -")]
+    assert report.headline({"case": "unknown"}) == []

@@ -13,7 +13,7 @@ from validation.base import Case, Integer, options
 
 SEVEN_CASES = {"poiseuille", "couette", "taylor-green", "tether-stability", "stiff-membrane",
                "ellipse-relaxation", "platelet-shear", "rbc-shear", "rbc-stiffness",
-               "rbc-regimes", "kernel-mobility", "cell-free-layer", "compare", "near-wall"}
+               "rbc-regimes", "kernel-mobility", "cell-free-layer", "compare", "near-wall", "fft-grid"}
 THREE_BENCHMARKS = {"lbm", "fftns", "coupled", "whole-blood"}
 
 #: a refused value for each option name the cases and benchmarks use (each must be refused)
@@ -32,6 +32,7 @@ BAD_VALUES = {
     "sample": "0", "seed": "-1", "solvers": "nope", "presets": "soft", "precisions": "half", "arrangement": "lattice",
     "implicit_dts": "0", "scheme": "nope", "krylov_tolerance": "1",
     "kind": "cube", "gaps": "0", "shear_moduli": "0", "platelet_stiffnesses": "-1", "scene": "/nonexistent/scene.toml", "dts": "0", "metric": "nope", "reference": "nope",
+    "grids": "hexagonal", "couette_resolutions": "4",
 }
 
 

@@ -33,12 +33,12 @@ ENTRIES = {
                      "validate taylor-green --solver {S}"),
     "ellipse-relaxation": ("validate ellipse-relaxation --solver {S} --resolutions 20,40 "
                            "--t-end '1 ms'", "validate ellipse-relaxation --solver {S}"),
-    "rbc-shear": ("validate rbc-shear --solver {S} --quick --t-end '10 ms'",
+    "rbc-shear": ("validate rbc-shear --solver {S} --quick --t-end '40 ms'",
                   "validate rbc-shear --solver {S}"),
     "kernel-mobility": ("validate kernel-mobility --solver {S} --stiffness 1,100 --offsets 0",
                         "validate kernel-mobility --solver {S}"),
-    "cell-free-layer": ("validate cell-free-layer --solver {S} --resolutions 50,100 "
-                        "--t-end '1 ms'",
+    "cell-free-layer": ("validate cell-free-layer --solver {S} --resolutions 100,150 "
+                        "--t-end '5 ms'",
                         "validate cell-free-layer --solver {S} --resolutions 100,150,200"),
     "stability-map": ("validate stiff-membrane --solver {S} --schemes explicit --iterations 6 "
                       "--steps 500 --area-moduli 500,20 --platelet-stiffnesses 0.1,100",
@@ -46,8 +46,10 @@ ENTRIES = {
                       "--area-moduli 500,100,20,4 --shear-moduli 0.6,6,60 "
                       "--bending-moduli 1e-10,1e-9,1e-8,1e-7 "
                       "--platelet-stiffnesses 0.1,1,10,100,1000"),
-    "near-wall": ("validate near-wall --resolutions 32 --gaps 0.5,2,5 --strain 2",
+    "near-wall": ("validate near-wall --resolutions 64 --gaps 0.5,2,5 --strain 2",
                   "validate near-wall"),
+    "fft-grid": ("validate fft-grid --resolutions 20,40 --t-end '1 ms' --couette-resolutions 16,32",
+                 "validate fft-grid"),
 }
 SOLVERS = ("lbm", "fftns")
 

@@ -15,6 +15,16 @@ second order in space and time:
   false``, Stokes flow for Re << 1 such as Crowl & Fogelson's whole-blood scene) only the second line is
   used, with S = 0: one forward and one inverse FFT per step.
 
+With ``fftns.grid = "mac"`` the velocity is staggered (Harlow & Welch 1965, Phys. Fluids 8, 2182;
+Peskin 2002, section 9): u_x on the x-faces, u_y on the y-faces, the divergence the compact
+face-to-centre difference D -> d(k) = (exp(i k h) - 1) / h, the gradient its adjoint, so the
+projection P u = u - conj(d) (d . u) / |d|^2 is exact and |d|^2 = -L vanishes only for the mean:
+no mode escapes the projection (the collocated D0 leaves the Nyquist rows -- the checkerboard
+modes -- free of pressure); advection in the MAC skew-symmetric form
+(:func:`_kernels.advection_mac`); the same time scheme. Each force component is spread, and each
+velocity component interpolated, on its own faces (:class:`ibframe.coupling.IBCoupling`,
+``staggered``).
+
 Walls, when the scene has them, are rows of tethered IB markers (built by the framework from
 :meth:`FFTNSSolver.wall_markers`); the periodic box extends ``wall_gap`` beyond each wall.
 """
@@ -63,7 +73,7 @@ class FFTNSConfig:
     periodic box); h [m]; dt [s]; rho [kg/m^3]; mu [Pa s]; walls : WallSpec; body_force [N/m^3]
     (acts inside the channel only); advection : Navier-Stokes or Stokes; tether_stiffness
     [N/m^3]; marker_spacing : wall marker spacing in units of h; fft_backend, threads, planning :
-    machine settings.
+    machine settings; grid : 'collocated' or 'mac'.
     """
 
     nx: int
@@ -81,6 +91,7 @@ class FFTNSConfig:
     fft_backend: str = "auto"
     threads: int = 1
     planning: str = "FFTW_MEASURE"
+    grid: str = "collocated"
 
     @property
     def ny_box(self) -> int:
@@ -109,6 +120,8 @@ class FFTNSSolver(FluidSolver):
         # (measured at 256^2 on 2 cores: 39 ms per step with both at 2 threads, 2.7 ms with FFTW
         # at 2 and numba at 1): with a threaded FFT, numba kernels run on one thread
         self.numba_threads = 1 if c.threads > 1 else None
+        self.staggered = c.grid == "mac"
+        self._advection = _kernels.advection_mac if self.staggered else _kernels.advection
         self.dt = c.dt
         self.t = 0.0
         self.step_count = 0
@@ -123,9 +136,13 @@ class FFTNSSolver(FluidSolver):
         kx = 2 * np.pi * np.fft.rfftfreq(c.nx, d=h)
         ky = 2 * np.pi * np.fft.fftfreq(c.ny_box, d=h)
         KX, KY = np.meshgrid(kx, ky)
-        self._sx = np.ascontiguousarray(np.sin(KX * h) / h)
-        self._sy = np.ascontiguousarray(np.sin(KY * h) / h)
-        s2 = self._sx ** 2 + self._sy ** 2
+        if self.staggered:     # the face-to-centre difference (exp(i k h) - 1) / h
+            self._sx = np.ascontiguousarray(np.expm1(1j * KX * h) / h)
+            self._sy = np.ascontiguousarray(np.expm1(1j * KY * h) / h)
+        else:                  # D0 = i sin(k h) / h, without its i
+            self._sx = np.ascontiguousarray(np.sin(KX * h) / h)
+            self._sy = np.ascontiguousarray(np.sin(KY * h) / h)
+        s2 = np.abs(self._sx) ** 2 + np.abs(self._sy) ** 2
         self._inv_s2 = np.where(s2 > 1e-12 * s2.max(), 1.0 / np.where(s2 > 0, s2, 1.0), 0.0)
         lap = -(4.0 / h ** 2) * (np.sin(KX * h / 2) ** 2 + np.sin(KY * h / 2) ** 2)
         self._A = 1.0 / (1.0 - 0.5 * c.dt * nu * lap)
@@ -207,7 +224,7 @@ class FFTNSSolver(FluidSolver):
                           tether_stiffness=o.tether_stiffness, marker_spacing=o.marker_spacing,
                           fft_backend=m.fft_backend, threads=int(threads),
                           planning={"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE",
-                                    "patient": "FFTW_PATIENT"}[m.fft_planning])
+                                    "patient": "FFTW_PATIENT"}[m.fft_planning], grid=o.grid)
         solver = cls(cfg)
         from ibframe.stepping import needs_linear_fluid
         # a scheme that treats the structure forces implicitly has no tether dt limit to warn of
@@ -253,12 +270,16 @@ class FFTNSSolver(FluidSolver):
 
     # -- state -----------------------------------------------------------------------------
     def initialize(self, velocity=None, force=None) -> None:
-        """Velocity (2, ny, nx) [m/s] on the channel rows (rest elsewhere), projected to be
-        discretely divergence-free; ``force`` is not needed (the velocity does not depend on it)."""
+        """Velocity (2, ny, nx) [m/s] at the channel's cell centres (rest elsewhere; on the MAC
+        grid averaged to the faces), projected to be discretely divergence-free; ``force`` is
+        not needed (the velocity does not depend on it)."""
         c = self.config
         u = np.zeros((2, c.ny_box, c.nx))
         if velocity is not None:
             u[:, self._rows] = velocity
+        if self.staggered:     # the faces between two centres
+            u[0] = 0.5 * (u[0] + np.roll(u[0], 1, axis=1))
+            u[1] = 0.5 * (u[1] + np.roll(u[1], 1, axis=0))
         uh = self.fft.forward(u).copy()
         self._uh = self._project(uh)
         self._u[...] = self.fft.inverse(self._uh)
@@ -266,17 +287,18 @@ class FFTNSSolver(FluidSolver):
         self.step_count = 0
 
     def _project(self, vh):
-        """Exact discrete projection onto D0-divergence-free fields (in place on ``vh``)."""
+        """Exact discrete projection onto divergence-free fields (D0, or the MAC grid's compact
+        divergence; in place on ``vh``)."""
         div = (self._sx * vh[0] + self._sy * vh[1]) * self._inv_s2
-        vh[0] -= self._sx * div
-        vh[1] -= self._sy * div
+        vh[0] -= np.conj(self._sx) * div
+        vh[1] -= np.conj(self._sy) * div
         return vh
 
     def _explicit_hat(self, u, force):
         """FFT of S(u) - f / rho (an FFT buffer: use before the next forward FFT)."""
         f = self._dummy if force is None else force
-        _kernels.advection(u, self.config.h, self.fft.input_buffer(), f, force is not None,
-                           1.0 / self.config.rho)
+        self._advection(u, self.config.h, self.fft.input_buffer(), f, force is not None,
+                        1.0 / self.config.rho)
         return self.fft.forward_buffer()
 
     def step(self, force=None, want_velocity: bool = True) -> None:
@@ -360,12 +382,21 @@ class FFTNSSolver(FluidSolver):
         return self._u
 
     def fields(self) -> dict:
-        u = self._u[:, self._rows].copy()
+        """Velocity (2, ny, nx) [m/s] at the channel's cell centres (on the MAC grid the mean of
+        the two faces around each centre) and density (ny, nx) [kg/m^3]."""
+        u = self._u
+        if self.staggered:
+            u = np.stack([0.5 * (u[0] + np.roll(u[0], -1, axis=1)),
+                          0.5 * (u[1] + np.roll(u[1], -1, axis=0))])
+        u = u[:, self._rows].copy()
         return {"velocity": u, "density": np.full(u.shape[1:], self.config.rho)}
 
     def divergence(self) -> np.ndarray:
-        """D0 . u on the whole box [1/s] (zero to round-off after every step)."""
+        """The discrete divergence of u on the whole box [1/s] (zero to round-off after every
+        step): D0 . u at the nodes, or on the MAC grid the compact difference at the centres."""
         u, h = self._u, self.config.h
+        if self.staggered:
+            return ((np.roll(u[0], -1, 1) - u[0]) + (np.roll(u[1], -1, 0) - u[1])) / h
         return ((np.roll(u[0], -1, 1) - np.roll(u[0], 1, 1))
                 + (np.roll(u[1], -1, 0) - np.roll(u[1], 1, 0))) / (2 * h)
 
@@ -375,11 +406,12 @@ class FFTNSSolver(FluidSolver):
                 "gap_rows": c.gap_rows, "h_m": c.h, "dt_s": c.dt, "advection": c.advection,
                 "tether_stiffness_N_m3": None if c.walls.periodic_y else c.tether_stiffness,
                 "tether_dt_limit_s": None if c.walls.periodic_y else self.tether_dt_limit(),
-                "fft_backend": self.fft.backend, "threads": c.threads}
+                "fft_backend": self.fft.backend, "threads": c.threads, "grid": c.grid}
 
     def headline(self) -> dict:
         r = self.report()
-        return {k: r[k] for k in ("solver", "nx", "ny_box", "advection", "tether_stiffness_N_m3",
+        return {k: r[k] for k in ("solver", "grid", "nx", "ny_box", "advection",
+                                  "tether_stiffness_N_m3",
                                   "tether_dt_limit_s", "fft_backend") if r[k] is not None}
 
     def membrane_dt_coefficient(self, scheme: str) -> "float | None":

@@ -9,6 +9,8 @@ import dataclasses
 import math
 import time
 
+import numpy as np
+
 from ibframe.scene import load_scene
 from ibframe.simulation import TimeInterval, build
 from structures.membrane import DYN_CM, DYN_PER_CM, PLATELET_DEFAULTS
@@ -96,6 +98,32 @@ def relax_scene(solver, scheme, h, dt, t_end, L=BOX, axes=AXES, spacing=0.5):
     return stokes_if_needed(raw, solver, scheme)
 
 
+def relax_measure(scene, label: str) -> dict:
+    """Run one relaxation scene (a single membrane, :func:`relax_scene`) to its end and measure:
+    ``radius_error`` (the final radius against the circle of the initial area), the area drift
+    per unit time ``area_drift_per_s`` [1/s], ``final_axis_ratio``, the axis ratio at ten times
+    ``axis_ratio_history`` [(t [s], ratio)], ``wall_seconds``, ``steps``, the largest speed left
+    in the fluid ``max_speed_m_s`` [m/s], and ``cell`` (the membrane)."""
+    t_end = scene.time.duration
+    sim = build(scene)
+    cell = sim.cells.cells[0]
+    d0 = sim.cells.diagnostics(sim.structures.X)
+    t0 = time.perf_counter()
+    hist = [(0.0, float(d0["axis_ratio"][0]))]
+    sim.add_callback(lambda s: hist.append(
+        (s.solver.t, float(s.cells.diagnostics(s.structures.X)["axis_ratio"][0]))),
+        TimeInterval(t_end / 10), "axis_ratio_history")
+    res = run_sim(sim, label, until=t_end)
+    wall = time.perf_counter() - t0
+    d1 = sim.cells.diagnostics(sim.structures.X)
+    A0, A1 = d0["area"][0], d1["area"][0]
+    u = sim.solver.fields()["velocity"]
+    return {"radius_error": abs(math.sqrt(A1 / A0) - 1), "area_drift_per_s": (A1 / A0 - 1) / sim.solver.t,
+            "final_axis_ratio": float(d1["axis_ratio"][0]), "axis_ratio_history": hist,
+            "wall_seconds": wall, "steps": int(res.steps),
+            "max_speed_m_s": float(np.sqrt(u[0] ** 2 + u[1] ** 2).max()), "cell": cell}
+
+
 def check(o: Options) -> None:
     """Refuse, before any work: a run shorter than its time step, a marker spacing too coarse
     for 8 markers on the rest circle at some grid (the membrane would take 8 at a finer
@@ -144,26 +172,14 @@ def run(o: Options) -> dict:
     for scheme in schemes:
         hs, errs, drift, ratio, walls, history = [], [], [], [], [], []
         for n in o.resolutions:
-            h = BOX / n
-            sim = build(scenes[scheme, n])
-            cell = sim.cells.cells[0]
-            d0 = sim.cells.diagnostics(sim.structures.X)
-            t0 = time.perf_counter()
-            hist = [(0.0, float(d0["axis_ratio"][0]))]
-            sim.add_callback(lambda s: hist.append(
-                (s.solver.t, float(s.cells.diagnostics(s.structures.X)["axis_ratio"][0]))),
-                TimeInterval(t_end / 10), "axis_ratio_history")
-            run_sim(sim, f"{solver} {scheme} n={n}", until=t_end)
-            walls.append(time.perf_counter() - t0)
-            history.append(hist)
-            d1 = sim.cells.diagnostics(sim.structures.X)
-            A0, A1 = d0["area"][0], d1["area"][0]
-            r_eq = math.sqrt(A0 / math.pi)
-            r_fin = math.sqrt(A1 / math.pi)
-            hs.append(h)
-            errs.append(abs(r_fin / r_eq - 1))
-            drift.append((A1 / A0 - 1) / sim.solver.t)
-            ratio.append(float(d1["axis_ratio"][0]))
+            m = relax_measure(scenes[scheme, n], f"{solver} {scheme} n={n}")
+            cell = m.pop("cell")
+            walls.append(m["wall_seconds"])
+            history.append(m["axis_ratio_history"])
+            hs.append(BOX / n)
+            errs.append(m["radius_error"])
+            drift.append(m["area_drift_per_s"])
+            ratio.append(m["final_axis_ratio"])
         pair, fit = observed_orders(hs, errs)
         out["schemes"][scheme] = {"h": hs, "errors": errs, "radius_error": errs,
                                   "area_drift_per_s": drift, "final_axis_ratio": ratio,

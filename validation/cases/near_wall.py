@@ -173,6 +173,36 @@ def summary(r: dict) -> list[str]:
                    f"{d['gap_um']:g} um: velocity {d['velocity_relative_difference']:+.2%}, "
                    f"rotation {d['rotation_relative_difference']:+.2%}, drift "
                    f"{d['drift_difference_m'] * 1e6:+.4f} um")
+    out += [f"  verdict: {line}" for line in verdict(r)]
+    return out
+
+
+#: the differences within which the near-wall motion counts as "very much like" (the seed's
+#: words, section 2.4): rotation and translation rates within 5 %, lateral drift within 0.05 um
+ALIKE = {"rate": 0.05, "drift_m": 0.05e-6}
+
+
+def verdict(r: dict) -> list[str]:
+    """The seed's claim tested at the finest grid, one line per solver pair: within :data:`ALIKE`
+    for rotation and lateral drift at every gap, and from which gap on for translation."""
+    out = []
+    if not r["differences"]:
+        return out
+    n = max(d["n_across"] for d in r["differences"])
+    pairs = sorted({(d["solver"], d["against"]) for d in r["differences"]})
+    for s, a in pairs:
+        dd = sorted((d for d in r["differences"] if d["n_across"] == n and d["solver"] == s
+                     and d["against"] == a), key=lambda d: d["gap_um"])
+        rot = max(abs(d["rotation_relative_difference"]) for d in dd)
+        drift = max(abs(d["drift_difference_m"]) for d in dd)
+        far = [d["gap_um"] for d in dd if all(abs(e["velocity_relative_difference"])
+                                              <= ALIKE["rate"] for e in dd
+                                              if e["gap_um"] >= d["gap_um"])]
+        out.append(f"{s} against {a} at {n} across: rotation within {rot:.1%} "
+                   f"({'alike' if rot <= ALIKE['rate'] else 'NOT alike'}), lateral drift within "
+                   f"{drift * 1e6:.3f} um ({'alike' if drift <= ALIKE['drift_m'] else 'NOT alike'}),"
+                   " translation within " f"{ALIKE['rate']:.0%} "
+                   + (f"from a gap of {min(far):g} um" if far else "at no gap measured"))
     return out
 
 
