@@ -412,7 +412,19 @@ def _cmd_plan(args) -> int:
     overrides = list(args.set or [])
     if args.threads is not None:
         overrides.append(f"machine.threads={args.threads}")
-    p = plan(args.scene, overrides, solvers, schemes, args.steps)
+    compared = None
+    if (args.target is None) != (args.accuracy is None):
+        raise IbframeError("--target and --accuracy go together: --target ERR --accuracy "
+                           "COMPARE.json (the JSON of `ibframe compare SCENE --json ...`)")
+    if args.accuracy is not None:
+        try:
+            compared = json.loads(Path(args.accuracy).read_text())
+        except (OSError, ValueError) as exc:
+            raise IbframeError(f"--accuracy {args.accuracy}: cannot read a JSON file ({exc})")
+        if not isinstance(compared, dict) or compared.get("case") != "compare":
+            raise IbframeError(f"--accuracy {args.accuracy}: not the JSON of `ibframe compare` "
+                               "(no \"case\": \"compare\")")
+    p = plan(args.scene, overrides, solvers, schemes, args.steps, args.target, compared)
     for line in lines(p):
         print(f"ibframe: {line}")
     if args.json:
@@ -529,6 +541,11 @@ def make_parser() -> argparse.ArgumentParser:
                     help="steps timed per solver and scheme after two untimed ones (default 10)")
     pn.add_argument("--threads", type=_threads_arg, metavar="N",
                     help="threads (machine.threads), as for ibframe run")
+    pn.add_argument("--target", type=_positive_float, metavar="ERR",
+                    help="accuracy target: the error (compare's metric) a run must be within")
+    pn.add_argument("--accuracy", metavar="COMPARE.json",
+                    help="the JSON of `ibframe compare SCENE` whose measured errors and wall "
+                         "times say which solver and scheme reach --target soonest")
     pn.add_argument("--json", metavar="PATH", help="write the plan as JSON")
     pn.set_defaults(func=_cmd_plan)
 
@@ -638,6 +655,16 @@ def _positive_int(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f"{text!r}: a whole number of at least 1")
     return n
+
+
+def _positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = float("nan")
+    if not x > 0 or x == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: a finite number > 0")
+    return x
 
 
 def _threads_arg(text: str) -> int:

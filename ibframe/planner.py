@@ -18,8 +18,14 @@ needs, and says so) and the plan reports:
   at 0.7 of the smallest limit where the scene's dt is above it, and from it the wall time of
   the scene's duration at that dt on this machine.
 
-The combination that reaches the scene's duration soonest among the stable ones is named. The
-scene's accuracy is not modelled here: the plan compares cost at the stable dt, and says so.
+The combination that reaches the scene's duration soonest among the stable ones is named.
+Accuracy is measured, not modelled: given an accuracy target and the JSON of an ``ibframe
+compare`` of the scene (every run's error against the analytic solution or the finest run,
+and its wall time, on this machine), :func:`accuracy_plan` names per solver and scheme the
+cheapest compared run whose error is within the target, the wall time the scene's duration
+would take at its resolution and dt (the compared run's wall seconds per simulated second
+times the duration), and the soonest of them. Without them the plan compares cost at the
+stable dt only, and says so.
 """
 from __future__ import annotations
 
@@ -164,10 +170,12 @@ def plan_one(source, overrides, solver: str, scheme: str, steps: int) -> dict:
     return row
 
 
-def plan(source, overrides=(), solvers=None, schemes=None, steps: int = 10) -> dict:
+def plan(source, overrides=(), solvers=None, schemes=None, steps: int = 10,
+         target: "float | None" = None, compared: "dict | None" = None) -> dict:
     """The plan of a scene (module docstring): ``{"scene", "flow", "cells", "rows",
-    "soonest"}``. ``source``: a scene path or dict; ``solvers``/``schemes``: names (default all
-    registered)."""
+    "soonest", "accuracy"}``. ``source``: a scene path or dict; ``solvers``/``schemes``: names
+    (default all registered); ``target`` and ``compared`` (an ``ibframe compare`` JSON of the
+    scene): the accuracy plan (:func:`accuracy_plan`)."""
     from .registry import available_solvers
     from .scene import load_scene
     from .simulation import build
@@ -189,7 +197,39 @@ def plan(source, overrides=(), solvers=None, schemes=None, steps: int = 10) -> d
                 "solver": best[1]["solver"], "scheme": best[1]["scheme"],
                 "dt_s": best[0]["dt_s"],
                 "wall_seconds_for_duration": best[0]["wall_seconds_for_duration"]},
-            "accuracy": "not modelled: rows compare cost at a dt predicted stable"}
+            "accuracy": (accuracy_plan(compared, target, base.time.duration)
+                         if compared is not None and target is not None else
+                         "not asked (--target ERR --accuracy COMPARE.json): rows compare cost "
+                         "at a dt predicted stable")}
+
+
+def accuracy_plan(compared: dict, target: float, duration: float) -> dict:
+    """Which solver and scheme reach an accuracy ``target`` soonest, from the JSON of ``ibframe
+    compare`` (``compared``: its ``points``, each with the run's error, wall seconds, steps and
+    dt) for a scene of ``duration`` [s]: per (solver, scheme) the compared run within the
+    target that costs least per simulated second, with ``wall_seconds_for_duration`` = its wall
+    seconds per simulated second x duration; ``soonest`` the fastest of those (None when no run
+    is within the target); ``best_error`` per (solver, scheme) the smallest error compared."""
+    rows, best = {}, {}
+    for p in compared.get("points", []):
+        if p.get("outcome") != "ran" or p.get("error") is None or p.get("is_reference"):
+            continue
+        key = (p["solver"], p["scheme"])
+        best[key] = min(best.get(key, math.inf), p["error"])
+        if p["error"] > target:
+            continue
+        rate = p["wall_seconds"] / (p["steps"] * p["dt_s"])
+        if key not in rows or rate < rows[key]["wall_seconds_per_simulated_s"]:
+            rows[key] = {"solver": p["solver"], "scheme": p["scheme"],
+                         "n_across": p["n_across"], "dt_s": p["dt_s"], "error": p["error"],
+                         "wall_seconds_per_simulated_s": rate,
+                         "wall_seconds_for_duration": rate * duration}
+    out = sorted(rows.values(), key=lambda r: r["wall_seconds_for_duration"])
+    return {"target": target, "metric": compared.get("metric"),
+            "reference": compared.get("reference"), "rows": out,
+            "soonest": out[0] if out else None,
+            "best_error": [{"solver": k[0], "scheme": k[1], "error": e}
+                           for k, e in sorted(best.items())]}
 
 
 def _hours(s: float) -> str:
@@ -240,8 +280,22 @@ def lines(p: dict) -> list[str]:
                        f"{a['simulated_ms_per_wall_hour']:.3g} simulated ms per wall hour, "
                        f"{_hours(a['wall_seconds_for_duration'])} for {p['duration_s']:.4g} s")
     b = p["soonest"]
+    acc = p["accuracy"]
     out.append("soonest to the scene's duration: " + (
         f"{b['solver']}, {b['scheme']} at dt = {b['dt_s']:.3g} s "
         f"({_hours(b['wall_seconds_for_duration'])})" if b else "none can run")
-        + f"; accuracy {p['accuracy']}")
+        + (f"; accuracy {acc}" if isinstance(acc, str) else ""))
+    if isinstance(acc, dict):
+        for r in acc["rows"]:
+            out.append(f"within {acc['metric']} error {acc['target']:.3g}: {r['solver']}, "
+                       f"{r['scheme']} at {r['n_across']} across, dt {r['dt_s']:.3g} s (error "
+                       f"{r['error']:.3g}): {_hours(r['wall_seconds_for_duration'])} for "
+                       f"{p['duration_s']:.4g} s")
+        s = acc["soonest"]
+        out.append(f"soonest within the accuracy target {acc['target']:.3g}: " + (
+            f"{s['solver']}, {s['scheme']} at {s['n_across']} across "
+            f"({_hours(s['wall_seconds_for_duration'])})" if s else
+            "none of the compared runs (smallest errors: " + ", ".join(
+                f"{e['solver']} {e['scheme']} {e['error']:.3g}" for e in acc["best_error"])
+            + "): compare finer resolutions or smaller dts"))
     return out

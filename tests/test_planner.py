@@ -150,3 +150,46 @@ def test_bisection_finds_the_known_limit_of_a_stiff_spring():
     a, b = log_bisect(stable, 1e-6, 1.0, 10)
     assert a < exact <= b * (1 + 1e-12)
     assert b / a == pytest.approx(1e6 ** (1 / 1024), rel=1e-9)
+
+
+def _point(solver, n, error, wall, steps=100, dt=1e-7, outcome="ran", ref=False):
+    return {"solver": solver, "scheme": "explicit", "n_across": n, "error": error,
+            "wall_seconds": wall, "steps": steps, "dt_s": dt, "outcome": outcome,
+            "is_reference": ref}
+
+
+def test_the_accuracy_plan_picks_the_cheapest_run_within_the_target():
+    """Per solver the compared run within the target that costs least per simulated second,
+    scaled to the scene's duration; blow-ups, references and runs outside the target left out."""
+    from ibframe.planner import accuracy_plan
+    cmp = {"case": "compare", "metric": "profile", "reference": "analytic", "points": [
+        _point("lbm", 16, 0.05, 1.0), _point("lbm", 32, 0.01, 4.0),
+        _point("lbm", 64, 0.002, 16.0, dt=2.5e-8, steps=400),
+        _point("fftns", 32, 0.02, 2.0), _point("fftns", 64, 0.008, 9.0),
+        _point("fftns", 128, None, 1.0, outcome="blew up"),
+        _point("fftns", 256, 0.0, 50.0, ref=True)]}
+    a = accuracy_plan(cmp, 0.01, 1e-3)
+    assert [(r["solver"], r["n_across"]) for r in a["rows"]] == [("lbm", 32), ("fftns", 64)]
+    assert a["rows"][0]["wall_seconds_for_duration"] == pytest.approx(4.0 / 1e-5 * 1e-3)
+    assert a["soonest"]["solver"] == "lbm"
+    none = accuracy_plan(cmp, 1e-4, 1e-3)
+    assert none["soonest"] is None and {e["solver"]: e["error"] for e in none["best_error"]} == \
+        {"lbm": 0.002, "fftns": 0.008}
+
+
+def test_plan_command_takes_a_target_with_a_compare_json_only(tmp_path):
+    path = write_toml(tmp_path / "c.toml", _channel())
+    cmp = tmp_path / "cmp.json"
+    cmp.write_text(json.dumps({"case": "compare", "metric": "profile", "points": [
+        _point("lbm", 16, 0.05, 1.0)]}))
+    r = _cli("plan", str(path), "--solvers", "lbm", "--schemes", "explicit", "--steps", "2",
+             "--target", "0.1", "--accuracy", str(cmp))
+    assert r.returncode == 0, r.stderr
+    assert "soonest within the accuracy target 0.1: lbm, explicit at 16 across" in r.stdout
+    bad = _cli("plan", str(path), "--target", "0.1")
+    assert bad.returncode != 0 and "--target and --accuracy go together" in bad.stderr
+    cmp.write_text(json.dumps({"case": "rbc-shear"}))
+    bad = _cli("plan", str(path), "--target", "0.1", "--accuracy", str(cmp))
+    assert bad.returncode != 0 and "not the JSON of `ibframe compare`" in bad.stderr
+    bad = _cli("plan", str(path), "--target", "-1", "--accuracy", str(cmp))
+    assert bad.returncode != 0 and "a finite number > 0" in bad.stderr

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import time
 
-from ..base import Benchmark, Integer, LoadRecord, OptionError, Switch, Threads, options
+from ..base import Benchmark, Choice, Integer, LoadRecord, OptionError, Switch, Threads, options
 from ..cases._common import CF2010_SHEAR_RATE, DENSITY, VISCOSITY
 
 IB2D_SECONDS_PER_STEP = {256: 0.040, 512: 0.196}
@@ -34,6 +34,8 @@ class Options:
     """Coupled steps to time. Default: about 3 s of work."""
     advection: Switch() = True
     """Full Navier-Stokes (true, the default) or Stokes flow (false)."""
+    grid: Choice("collocated", "mac") = "collocated"
+    """The FFT solver's grid (``fftns.grid``): collocated (the default) or mac (staggered)."""
 
 
 def check(o) -> None:
@@ -60,13 +62,14 @@ def check(o) -> None:
                           f"must be <= {int(math.sqrt(0.8 * total / per_node))}")
     try:
         import ibframe
-        ibframe.load_scene(bench_scene(o.size, 1, o.advection))
+        ibframe.load_scene(bench_scene(o.size, 1, o.advection, o.grid))
     except SceneError as exc:
         raise OptionError(f"--size {o.size}: {exc}") from None
 
 
-def bench_scene(size: int, threads: int, advection: bool = True) -> dict:
-    """The benchmark's scene dict: size x size box with walls GAP rows inside its edges."""
+def bench_scene(size: int, threads: int, advection: bool = True, grid: str = "collocated") -> dict:
+    """The benchmark's scene dict: size x size box with walls GAP rows inside its edges, on the
+    FFT solver's ``grid``."""
     h, gap = 1e-6, GAP
     return {
         "name": f"bench_fftns_{size}", "solver": "fftns",
@@ -75,14 +78,14 @@ def bench_scene(size: int, threads: int, advection: bool = True) -> dict:
         "fluid": {"viscosity": VISCOSITY, "density": DENSITY},
         "flow": {"drive": "wall_shear_rate", "wall_shear_rate": f"{CF2010_SHEAR_RATE:g} 1/s"},
         "time": {"dt": "1e-7 s", "duration": "1 s"},
-        "fftns": {"advection": advection, "wall_gap": f"{gap * h!r} m",
+        "fftns": {"advection": advection, "wall_gap": f"{gap * h!r} m", "grid": grid,
                   "tether_stiffness": "1e10 N/m^3"},
         "machine": {"threads": int(threads)},
     }
 
 
 def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
-                advection: bool = True) -> dict:
+                advection: bool = True, grid: str = "collocated") -> dict:
     """Seconds per coupled step (module docstring). threads: 0 = automatic (the cores other
     processes leave free now, :func:`ibframe.threads.auto_threads`); the counts used are in
     the result. The other processes' load just before and during the timed steps is in
@@ -94,7 +97,7 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
     from ibframe.threads import auto_threads
 
     n_threads = auto_threads(int(threads))
-    scene = ibframe.load_scene(bench_scene(size, n_threads, advection))
+    scene = ibframe.load_scene(bench_scene(size, n_threads, advection, grid))
     sim = build(scene)
     out_threads = {"fftw_threads": sim.solver.config.threads,
                    "numba_threads": int(numba.get_num_threads())}
@@ -136,7 +139,8 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
         "solver": "fftns", "size": size, "markers": n_markers, "threads": int(n_threads),
         "threads_requested": int(threads),
         **out_threads,
-        "fft_backend": sim.solver.fft.backend, "advection": advection, "steps": steps,
+        "fft_backend": sim.solver.fft.backend, "advection": advection, "grid": grid,
+        "steps": steps,
         "seconds_per_step": total,
         "split_seconds": {"fluid": t_fluid, "forces": t_force, "spread": t_spread,
                           "interpolate": t_interp},
@@ -152,7 +156,8 @@ def bench_fftns(size: int = 256, threads: int = 0, steps: "int | None" = None,
 
 def run(o: Options) -> dict:
     """``ibframe bench fftns``: seconds per coupled step on a size x size box with walls."""
-    return bench_fftns(o.size, threads=o.threads, steps=o.steps, advection=o.advection)
+    return bench_fftns(o.size, threads=o.threads, steps=o.steps, advection=o.advection,
+                       grid=o.grid)
 
 
 BENCHMARK = Benchmark("fftns", "seconds per coupled IB step of the FFT Navier-Stokes solver on "
