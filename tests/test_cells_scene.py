@@ -1,4 +1,6 @@
 """Cells in scenes: bad set-ups are one-line errors naming the cell; blow-ups stop the run."""
+import math
+
 import h5py
 import numpy as np
 import pytest
@@ -128,6 +130,20 @@ def test_seed_dt_with_seed_rbc_warns_with_the_measured_limit():
 def test_stiff_rbc_stability_limit_lbm(factor, stable):
     from validation.cases.stiff_membrane import stiff_run_is_stable
     assert stiff_run_is_stable("lbm", "explicit", factor * 3.22e-9, steps=2000) is stable
+
+
+@pytest.mark.parametrize("factor,stable", [(0.85, True), (1.15, False)])
+def test_stiff_membrane_tether_sweep_finds_the_tether_law(factor, stable):
+    """stiff-membrane's --tether-stiffnesses: with the soft Table II platelet between walls of
+    kappa = 1e12 N/m^3 the walls set the limit, C sqrt(rho h / kappa) with the C = 3.26 that
+    tether-stability measured (cosine4 kernel, no cell): stable at 0.85 of it, not at 1.15."""
+    from solvers.fftns.solver import TETHER_DT_COEFF
+    from validation.cases.stiff_membrane import CF2010_H, stiff_run_is_stable
+    kappa = 1e12
+    lim = TETHER_DT_COEFF * math.sqrt(1000.0 * CF2010_H / kappa)
+    assert stiff_run_is_stable("fftns", "explicit", factor * lim, steps=600,
+                               cell={"kind": "platelet"},
+                               sections={"fftns": {"tether_stiffness": f"{kappa} N/m^3"}}) is stable
 
 
 def test_plot_command_draws_snapshots_and_gif(tmp_path):

@@ -174,6 +174,8 @@ ERRORS = [
     (["validate", "fft-grid", "--t-end", "1e-9"], "--t-end 1e-09 s is shorter than one time step"),
     (["validate", "fft-grid", "--couette-resolutions", "4"], "--couette-resolutions must be"),
     (["validate", "fft-grid", "--threads", "99"], "--threads must be a whole number from 0"),
+    (["validate", "stiff-membrane", "--viscosities", "0"], "--viscosities must be comma-separated numbers > 0 cP"),
+    (["validate", "stiff-membrane", "--tether-stiffnesses", "1e10"], "--tether-stiffnesses: the solver 'lbm' has no tethered walls"),
     (["bench", "fftns", "--grid", "hexagonal"], "--grid must be one of 'collocated', 'mac'"),
     (["validate", "compare", "--scene", "/nonexistent/s.toml"],
      "--scene must be a scene TOML file that exists"),

@@ -33,6 +33,7 @@ BAD_VALUES = {
     "implicit_dts": "0", "scheme": "nope", "krylov_tolerance": "1",
     "kind": "cube", "gaps": "0", "shear_moduli": "0", "platelet_stiffnesses": "-1", "scene": "/nonexistent/scene.toml", "dts": "0", "metric": "nope", "reference": "nope",
     "grids": "hexagonal", "couette_resolutions": "4", "grid": "hexagonal",
+    "viscosities": "0", "tether_stiffnesses": "-1",
 }
 
 

@@ -183,6 +183,70 @@ def plot_stability_map(result: dict, path) -> Path:
     return _finish(plt, fig, ax, path)
 
 
+def plot_stability_limits(result: dict, path) -> Path:
+    """The stiff-membrane searches that vary the fluid or the walls rather than the cell: the
+    largest stable dt [s] against the viscosity [cP] (on the LBM against tau = 1/2 + 3 nu dt /
+    h^2 at the limit, the bottom axis, with the viscosity written beside each point), with the
+    inertial law's flat line and a viscous law's slope through the 1.2 cP point; and against the
+    FFT solver's wall tether stiffness kappa [N/m^3] with the measured law C sqrt(rho h / kappa)
+    (``solvers.fftns.solver.TETHER_DT_COEFF``). One colour per IB scheme; lower bounds as
+    triangles up."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = result["results"]
+    visc = [r for r in rows if r.get("modulus") == "viscosity"]
+    teth = [r for r in rows if r.get("modulus") == "tether"]
+    panels = [p for p in (("viscosity", visc), ("tether", teth)) if p[1]]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.4), dpi=120,
+                             squeeze=False)
+    lbm = result["solver"] == "lbm"
+    colours = {}
+    for ax, (kind, rr) in zip(axes[0], panels):
+        for r in rr:
+            col = colours.setdefault(r["scheme"], f"C{len(colours)}")
+            x = (r["tau_at_limit"] if lbm else r["value"]) if kind == "viscosity" else r["value"]
+            lower = r["bracket"][1] is None
+            ax.loglog([x], [r["dt_max_s"]], "^" if lower else "o", color=col,
+                      mfc="none" if lower else col, ms=9 if lower else 6)
+            if kind == "viscosity" and lbm:
+                ax.annotate(f"{r['value']:g} cP", (x, r["dt_max_s"]), fontsize=6,
+                            xytext=(3, 3), textcoords="offset points")
+        for scheme, col in colours.items():
+            ax.plot([], [], "o", color=col, label=scheme)
+        if kind == "viscosity":
+            ref = [r for r in rr if r["scheme"] == rr[0]["scheme"]]
+            base = min(ref, key=lambda r: abs(r["value"] - 1.2))
+            xs = np.array(sorted((r["tau_at_limit"] if lbm else r["value"]) for r in ref))
+            x0 = base["tau_at_limit"] if lbm else base["value"]
+            ax.plot(xs, np.full_like(xs, base["dt_max_s"]), "k--", lw=0.8,
+                    label="inertial law (no viscosity)")
+            if not lbm:
+                ax.plot(xs, base["dt_max_s"] * xs / x0, "k:", lw=0.8, label="viscous law ~ mu")
+            ax.set_xlabel("tau at the limit (1/2 + 3 nu dt / h^2)" if lbm else "viscosity [cP]")
+            ax.set_title(f"{result['solver']}: Table I red cell, viscosity varied", fontsize=9)
+        else:
+            from solvers.fftns.solver import TETHER_DT_COEFF
+            ks = np.array(sorted(r["value"] for r in rr))
+            rho = rr[0]["dt_max_s"] / rr[0]["c_tether"] if rr[0].get("c_tether") else None
+            if rho is not None:
+                scale = rr[0]["dt_max_s"] / rr[0]["c_tether"] * np.sqrt(rr[0]["value"])
+                ax.loglog(ks, TETHER_DT_COEFF * scale / np.sqrt(ks), "k--", lw=0.8,
+                          label=f"{TETHER_DT_COEFF} sqrt(rho h / kappa)")
+            ax.set_xlabel("wall tether stiffness kappa [N/m^3]")
+            ax.set_title(f"{result['solver']}: Table II platelet, tethered walls varied",
+                         fontsize=9)
+        ax.axhline(result["seed_dt_s"], color="0.5", lw=0.6, ls="-.",
+                   label="Crowl & Fogelson's dt 2e-8 s")
+        ax.set_ylabel("largest stable dt [s] (triangle: at least)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(frameon=False, fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plot_cell_shear(result: dict, path) -> list:
     """A single cell in shear (the case rbc-shear, like Crowl & Fogelson 2010, Fig. 5): the
     outline at the end, the tracked marker's path over the last averaged period and the

@@ -64,20 +64,30 @@ class Options:
     platelet_stiffnesses: _optional(Reals(gt=0, unit="dyn/cm", example="0.1,10,1000")) = None
     """Platelet Hooke stiffnesses S [dyn/cm] (Table II's E_B), one search each with a platelet
     instead of the red cell. Default: none."""
+    viscosities: _optional(Reals(gt=0, unit="cP", example="0.4,1.2,12")) = None
+    """Fluid viscosities [cP], one search each with Table I's red cell (the map against the
+    viscosity, and on the LBM against tau = 1/2 + 3 nu dt / h^2 at the limit). Default: none."""
+    tether_stiffnesses: _optional(Reals(gt=0, unit="N/m^3", example="1e10,1e11,1e12")) = None
+    """FFT solver: wall tether stiffnesses kappa [N/m^3] (``fftns.tether_stiffness``), one
+    search each with Table II's platelet (whose own limit lies far above, so the tethered walls
+    set it), against the law C sqrt(rho h / kappa). Default: none."""
 
 
-def stiff_scene(solver, scheme, dt, steps, area_modulus=None, cell=None):
+def stiff_scene(solver, scheme, dt, steps, area_modulus=None, cell=None, sections=None):
     """The red cell of Crowl & Fogelson 2010 in a 10 um Couette box at 1100 1/s, ``steps`` steps
     of dt [s]. ``area_modulus``: a scene string, e.g. '1e-1 dyn/cm'; None (the default): the
     paper's Table I value, as ``structures.membrane.RBC_DEFAULTS`` gives every rbc; ``cell``: the
-    cell's scene table instead of the red cell (e.g. a platelet with its stiffness). A scheme
-    that needs a fluid step linear in the force (``implicit``) gets the FFT solver in Stokes
-    mode (the explicit schemes keep the case's Navier-Stokes set-up)."""
+    cell's scene table instead of the red cell (e.g. a platelet with its stiffness);
+    ``sections``: scene tables merged key by key (e.g. {"fluid": {"viscosity": "12 cP"}}). A
+    scheme that needs a fluid step linear in the force (``implicit``) gets the FFT solver in
+    Stokes mode (the explicit schemes keep the case's Navier-Stokes set-up)."""
     cell = dict(cell) if cell is not None else {"kind": "rbc"}
     if area_modulus is not None:
         cell["area_modulus"] = area_modulus
     raw = shear_cell_scene("stiff_rbc", solver, CF2010_SHEAR_RATE, dt, steps * dt, cell,
                            ib={"scheme": scheme, "guard_interval": 10})
+    for name, table in (sections or {}).items():
+        raw[name] = {**raw.get(name, {}), **table}
     return stokes_if_needed(raw, solver, scheme)
 
 
@@ -88,22 +98,30 @@ def _build(scene: dict):
 
 
 def stiff_run_is_stable(solver, scheme, dt, steps=2000, area_modulus=None, label=None,
-                        why=None, cell=None) -> bool:
+                        why=None, cell=None, sections=None) -> bool:
     """A single red cell (:func:`stiff_scene`) in shear (1100 1/s) at h = 1/7 um: stable if
     ``steps`` steps pass the blow-up guards and the cell's area changes by less than 10 %
     (:func:`validation.cases._common.trial_outcome`). ``why``: a dict that gets, at key dt, the
     reason a trial failed."""
-    reason = trial_outcome(stiff_scene(solver, scheme, dt, steps, area_modulus, cell), label)
+    reason = trial_outcome(stiff_scene(solver, scheme, dt, steps, area_modulus, cell, sections),
+                           label)
     if reason is not None and why is not None:
         why[dt] = reason
     return reason is None
 
 
 def check(o: Options) -> None:
-    """Refuse, before any work, a solver that cannot build the case's scene (each scheme's, at
-    the top of the bracket)."""
-    check_scenes(((stiff_scene(o.solver, scheme, CF2010_DT, o.steps), f"--schemes {scheme}")
-                  for scheme in o.schemes), f"--solver {o.solver}")
+    """Refuse, before any work, tether stiffnesses without tethered walls (the LBM) and a solver
+    that cannot build the case's scenes (each scheme's and sweep's, at the top of the
+    bracket)."""
+    if o.tether_stiffnesses and o.solver != "fftns":
+        from ..base import OptionError
+        raise OptionError(f"--tether-stiffnesses: the solver '{o.solver}' has no tethered walls "
+                          "(they are the FFT solver's): use --solver fftns")
+    check_scenes(((stiff_scene(o.solver, scheme, CF2010_DT, o.steps, cell=cell,
+                               sections=sections), f"--schemes {scheme}")
+                  for scheme in o.schemes for _, _, cell, sections in _sweeps(o)),
+                 f"--solver {o.solver}")
 
 
 def run(o: Options) -> dict:
@@ -116,8 +134,8 @@ def run(o: Options) -> dict:
     rows = []
     sweeps = list(_sweeps(o))
     plan_steps(len(sweeps) * len(o.schemes) * (1 + o.iterations) * steps)
-    for modulus, value, cell in sweeps:
-        rows += _search(o, solver, steps, modulus, value, cell)
+    for modulus, value, cell, sections in sweeps:
+        rows += _search(o, solver, steps, modulus, value, cell, sections)
     first = rows[0]
     # the keys seed_dt_* name Crowl & Fogelson's dt (kept: the README and earlier outputs use them)
     return {"case": "stiff-membrane", "solver": solver, "h_m": CF2010_H, "seed_dt_s": CF2010_DT,
@@ -129,23 +147,35 @@ def run(o: Options) -> dict:
                            "area_moduli_dyn_cm": list(o.area_moduli)}}
 
 
-#: the moduli a search can vary: option -> (row name, scene key, unit, cell kind)
+#: the moduli a search can vary: option -> (row name, scene key, unit, cell kind); a key with a
+#: dot is a key of another scene table (the cell keeps its defaults)
 SWEEPS = {"area_moduli": ("area", "area_modulus", "dyn/cm", "rbc"),
           "shear_moduli": ("shear", "shear_modulus", "dyn/cm", "rbc"),
           "bending_moduli": ("bending", "bending_modulus", "dyn*cm", "rbc"),
-          "platelet_stiffnesses": ("platelet", "stiffness", "dyn/cm", "platelet")}
+          "platelet_stiffnesses": ("platelet", "stiffness", "dyn/cm", "platelet"),
+          "viscosities": ("viscosity", "fluid.viscosity", "cP", "rbc"),
+          "tether_stiffnesses": ("tether", "fftns.tether_stiffness", "N/m^3", "platelet")}
 
 
 def _sweeps(o: Options):
-    """(modulus name, value, the cell's scene table) of every search, the area moduli first."""
+    """(modulus name, value, the cell's scene table, other scene tables) of every search, the
+    area moduli first."""
     for opt, (name, key, unit, kind) in SWEEPS.items():
         for v in getattr(o, opt) or ():
-            yield name, v, {"kind": kind, key: f"{v!r} {unit}"}
+            if "." in key:
+                table, k = key.split(".")
+                yield name, v, {"kind": kind}, {table: {k: f"{v!r} {unit}"}}
+            else:
+                yield name, v, {"kind": kind, key: f"{v!r} {unit}"}, None
 
 
-def _search(o: Options, solver: str, steps: int, modulus: str, value: float, cell: dict) -> list:
-    """The rows of one cell (``modulus`` = ``value``, the rest Table I / II), one per scheme."""
-    sim = _build(stiff_scene(solver, o.schemes[0], CF2010_DT, steps, cell=cell))
+def _search(o: Options, solver: str, steps: int, modulus: str, value: float, cell: dict,
+            sections=None) -> list:
+    """The rows of one cell (``modulus`` = ``value``, the rest Table I / II), one per scheme;
+    each row's ``tau_at_limit`` (the LBM: 1/2 + 3 nu dt_max / h^2) and, for a tether search,
+    ``c_tether`` = dt_max / sqrt(rho h / kappa)."""
+    sim = _build(stiff_scene(solver, o.schemes[0], CF2010_DT, steps, cell=cell,
+                             sections=sections))
     E = float(sim.cells.stiffness()[0])
     c0 = sim.cells.cells[0]
     ds = c0.spacing
@@ -156,14 +186,24 @@ def _search(o: Options, solver: str, steps: int, modulus: str, value: float, cel
               "bending_N_m": bending, "mu_h_over_E_s": scale, "sqrt_rho_h3_over_E_s": inertial}
     if modulus == "area":
         common["K_dyn_cm"] = value
+    nu = sim.scene.fluid.viscosity / sim.scene.fluid.density
+    common["viscosity_Pa_s"] = sim.scene.fluid.viscosity
+    tether = (math.sqrt(sim.scene.fluid.density * CF2010_H / sim.scene.solver_options.tether_stiffness)
+              if modulus == "tether" else None)
     label = f"{modulus}={value:g}"
     rows = []
     for scheme in o.schemes:
         why = {}
 
         def stable(dt, scheme=scheme, why=why):
-            return stiff_run_is_stable(solver, scheme, dt, steps, cell=cell,
+            return stiff_run_is_stable(solver, scheme, dt, steps, cell=cell, sections=sections,
                                        label=f"{solver} {scheme} {label} dt={dt:.3g}", why=why)
+
+        def extra(a):
+            out = {"tau_at_limit": 0.5 + 3 * nu * a / CF2010_H ** 2 if solver == "lbm" else None}
+            if tether is not None:
+                out["c_tether"] = a / tether
+            return out
         if stable(CF2010_DT):
             a, b = CF2010_DT, None
             while a * UP <= UP_MAX_DT * (1 + 1e-9):
@@ -179,19 +219,21 @@ def _search(o: Options, solver: str, steps: int, modulus: str, value: float, cel
             rows.append({"scheme": scheme, **common, "dt_max_s": a, "bracket": [a, b],
                          "c": a / scale, "c_inertial": a / inertial, "seed_dt_stable": True,
                          "dt_max_over_seed_dt": a / CF2010_DT,
-                         "failure_at_bracket_top": why.get(b)})
+                         "failure_at_bracket_top": why.get(b), **extra(a)})
             continue
         a, b = log_bisect(stable, LO, CF2010_DT, o.iterations)
         rows.append({"scheme": scheme, **common, "dt_max_s": a, "bracket": [a, b],
                      "c": a / scale, "c_inertial": a / inertial, "seed_dt_stable": False,
-                     "seed_dt_over_limit": CF2010_DT / a, "failure_at_bracket_top": why.get(b)})
+                     "seed_dt_over_limit": CF2010_DT / a, "failure_at_bracket_top": why.get(b),
+                     **extra(a)})
     return rows
 
 
 def _what(r: dict) -> str:
     m = r.get("modulus", "area")
     unit = SWEEPS[next(k for k, v in SWEEPS.items() if v[0] == m)][2]
-    sym = {"area": "K", "shear": "G", "bending": "E_B", "platelet": "platelet S"}[m]
+    sym = {"area": "K", "shear": "G", "bending": "E_B", "platelet": "platelet S",
+           "viscosity": "mu", "tether": "tether kappa"}[m]
     return f"{sym} = {r.get('value', r.get('K_dyn_cm', 500.0)):g} {unit.replace('*', ' ')}"
 
 
@@ -203,6 +245,8 @@ def summary(result: dict) -> list[str]:
             f"mu h / E; Crowl & Fogelson's dt = 2e-8 s is "
             + (f"stable ({r['dt_max_over_seed_dt']:.3g}x it is)" if r["seed_dt_stable"]
                else f"{r['seed_dt_over_limit']:.3g}x over the limit")
+            + (f"; tau {r['tau_at_limit']:.3g} at the limit" if r.get("tau_at_limit") else "")
+            + (f"; {r['c_tether']:.3g} sqrt(rho h / kappa)" if r.get("c_tether") else "")
             for r in result["results"]]
 
 
@@ -210,16 +254,22 @@ def figure(result: dict, path) -> list:
     """The largest stable dt against the area modulus, one curve per scheme (a lower bound, a
     triangle up, where every trial up to the search's cap was stable), beside Crowl & Fogelson's
     dt and the explicit law's slope K^-1/2."""
-    from ..plots import plot_stability_map, plot_stiff_membrane
+    from pathlib import Path
+
+    from ..plots import plot_stability_limits, plot_stability_map, plot_stiff_membrane
     rows = result["results"]
+    p = Path(path)
     out = []
     if any(r.get("modulus", "area") == "area" for r in rows):
         out.append(plot_stiff_membrane({**result, "results": [
             r for r in rows if r.get("modulus", "area") == "area"]}, path))
-    if any(r.get("modulus", "area") != "area" for r in rows) or not out:
-        from pathlib import Path
-        p = Path(path)
-        out.append(plot_stability_map(result, p.with_name(p.stem + "_map.png") if out else p))
+    cells = [r for r in rows if r.get("modulus", "area") not in ("viscosity", "tether")]
+    if any(r.get("modulus", "area") != "area" for r in cells) or (cells and not out):
+        out.append(plot_stability_map({**result, "results": cells},
+                                      p.with_name(p.stem + "_map.png") if out else p))
+    if len(cells) < len(rows):
+        out.append(plot_stability_limits(result, p.with_name(p.stem + "_limits.png")
+                                         if out else p))
     return out
 
 
