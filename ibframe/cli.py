@@ -178,6 +178,11 @@ def _flag_values(tokens, where: str) -> dict:
                 value = tokens[i]
                 i += 1
         key = name.replace("-", "_")
+        if key == "set":                     # repeatable: scene overrides (scene_overrides)
+            if value is BARE_FLAG:
+                raise IbframeError(f"{where}: --set needs SECTION.KEY=VALUE")
+            out.setdefault("set", []).append(value)
+            continue
         if key in out:
             raise IbframeError(f"{where}: --{name} is given twice")
         out[key] = value
@@ -293,7 +298,15 @@ def _app_and_options(group: str, args, name, command: str, what: str, usage: str
         print("\n".join(app.usage()))
         return None
     paths = values.pop("json", None), values.pop("png", None)
-    return app, _app_options(app, values, where), paths
+    sets = values.pop("set", [])
+    for o in sets:
+        if "=" not in o or "." not in o.partition("=")[0]:
+            raise IbframeError(f"{where}: --set {o!r}: must be SECTION.KEY=VALUE (a scene "
+                               "value every scene of the run gets, e.g. fftns.grid=mac)")
+    args.scene_sets = sets
+    from .scene import scene_overrides
+    with scene_overrides(sets):          # the case's own checks build its scenes with them
+        return app, _app_options(app, values, where), paths
 
 
 def _rerun_validate(args) -> str:
@@ -322,9 +335,13 @@ def _cmd_validate(args) -> int:
         if json_path is not None and Path(png_arg).resolve() == json_path.resolve():
             raise IbframeError(f"--png {png_arg!r}: the same file as --json")
     rerun = _rerun_validate(args)
+    from .scene import scene_overrides
     from .simulation import Interrupted
     try:
-        res = case.execute(opts, progress=not args.no_progress)
+        with scene_overrides(args.scene_sets):
+            res = case.execute(opts, progress=not args.no_progress)
+        if args.scene_sets:
+            res["scene_overrides"] = list(args.scene_sets)
     except (KeyboardInterrupt, Interrupted):
         print(f"error: validate {args.case}: interrupted (a validation keeps no partial "
               f"results or checkpoints); rerun it with: {rerun}", file=sys.stderr)
@@ -363,7 +380,11 @@ def _cmd_bench(args) -> int:
         raise IbframeError(f"bench {args.name}: --png is not an option of a benchmark")
     if json_arg:
         _check_writable(Path(json_arg), "--json")
-    res = bench.run(opts)
+    from .scene import scene_overrides
+    with scene_overrides(args.scene_sets):
+        res = bench.run(opts)
+    if args.scene_sets:
+        res["scene_overrides"] = list(args.scene_sets)
     print(json_text(res))
     if res.get("warning"):
         print(f"warning: {res['warning']}", file=sys.stderr)

@@ -11,6 +11,7 @@ Example
 >>> scene.fluid.viscosity                                      # Pa s  # doctest: +SKIP
 0.0012
 """
+import contextlib
 import contextvars
 import dataclasses
 import json
@@ -595,6 +596,31 @@ def read_scene_dict(path: "str | Path") -> dict:
     return raw
 
 
+#: overrides every scene loaded in this context gets after its own (``ibframe validate CASE --set
+#: ...``: the case builds its scenes, the user's settings apply to each): see
+#: :func:`scene_overrides`
+_CONTEXT_OVERRIDES: "contextvars.ContextVar[tuple[str, ...]]" = contextvars.ContextVar(
+    "ibframe_scene_overrides", default=())
+
+
+@contextlib.contextmanager
+def scene_overrides(overrides):
+    """Within the block, every :func:`load_scene` applies ``overrides`` ("section.key=value"
+    strings, as ``--set``) after the scene's own values and its call's overrides -- except an
+    override of another solver's table (``fftns.*`` on an LBM scene), which that scene skips.
+    Used by ``ibframe validate / compare / bench --set`` so that a setting reaches every scene
+    a case builds (e.g. ``--set fftns.grid=mac``)."""
+    items = tuple(overrides)
+    for o in items:
+        if not isinstance(o, str) or "=" not in o or "." not in o.partition("=")[0]:
+            raise SceneError(f"--set {o!r}: must be SECTION.KEY=VALUE")
+    token = _CONTEXT_OVERRIDES.set(_CONTEXT_OVERRIDES.get() + items)
+    try:
+        yield
+    finally:
+        _CONTEXT_OVERRIDES.reset(token)
+
+
 def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, ...]" = (),
                solver: "str | None" = None, numbers_in_si: bool = False) -> Scene:
     """Load and validate a scene.
@@ -617,8 +643,9 @@ def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, .
     if isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides):
         raise SceneError(f"overrides: must be a list of 'section.key=value' strings, got "
                          f"{overrides!r}")
+    context = _CONTEXT_OVERRIDES.get()
     if isinstance(source, Scene):
-        if not overrides and solver is None:
+        if not overrides and solver is None and not context:
             return source
         source = scene_to_dict(source)
     if isinstance(source, dict):
@@ -632,6 +659,13 @@ def load_scene(source: "str | Path | dict", overrides: "list[str] | tuple[str, .
         _set_override(raw, assignment)
     if solver is not None:
         raw["solver"] = solver
+    if context:
+        from .registry import available_solvers
+        own = raw.get("solver", Scene.__dataclass_fields__["solver"].default)
+        others = set(available_solvers()) - {own}
+        for assignment in context:
+            if assignment.partition(".")[0].strip() not in others:
+                _set_override(raw, assignment)
     return scene_from_dict(raw, numbers_in_si=numbers_in_si)
 
 

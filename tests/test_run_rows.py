@@ -88,3 +88,17 @@ def test_regime_map_lists_the_points_the_solvers_classify_differently(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "E_B = 1e-10 dyn cm, 1200 1/s: lbm tumbling, fftns tank-treading" in r.stdout
     assert (tmp_path / "m.png").stat().st_size > 5000
+
+
+def test_rows_made_under_scene_overrides_are_kept_apart(tmp_path):
+    """A run made with ``--set`` (scene_overrides) is another run: its row is not read back
+    without the same overrides, nor a plain row under them."""
+    from ibframe.scene import scene_overrides
+    path = tmp_path / "rows.jsonl"
+    RunRows(path).put({"a": 1}, {"x": 1})
+    with scene_overrides(["fftns.grid=mac"]):
+        rows = RunRows(path)
+        assert rows.get({"a": 1}) is None
+        rows.put({"a": 1}, {"x": 2})
+        assert RunRows(path).get({"a": 1}) == {"x": 2}
+    assert RunRows(path).get({"a": 1}) == {"x": 1}

@@ -158,3 +158,22 @@ def test_quick_whole_blood_scenes_pack_and_run_below_the_membrane_limit(hct):
     assert kinds.count("platelet") == 12
     assert {c.preset for c in sim.scene.cells if c.kind == "rbc"} == {"reduced"}
     assert sc.time.dt == pytest.approx(0.673 * sim.membrane_dt_limit()[0], rel=0.01)
+
+
+def test_scene_overrides_reach_every_scene_loaded_and_skip_other_solvers_tables():
+    """``ibframe validate CASE --set ...``: within scene_overrides every load_scene applies the
+    settings after the scene's own; a setting of another solver's table is skipped by that
+    scene (an LBM scene ignores fftns.grid); outside the block nothing is applied."""
+    from ibframe.scene import load_scene, scene_overrides
+    from tests.scenes import scene_dict
+    with scene_overrides(["fftns.grid=mac", 'time.dt="2e-7 s"']):
+        fft = load_scene(scene_dict("periodic", "fftns"))
+        lbm = load_scene(scene_dict("periodic", "lbm"))
+        again = load_scene(fft)
+    assert fft.solver_options.grid == "mac" and again.solver_options.grid == "mac"
+    assert fft.time.dt == pytest.approx(2e-7) and lbm.time.dt == pytest.approx(2e-7)
+    assert lbm.solver == "lbm"
+    assert load_scene(scene_dict("periodic", "fftns")).solver_options.grid == "collocated"
+    with pytest.raises(ibframe.SceneError, match="must be SECTION.KEY=VALUE"):
+        with scene_overrides(["grid=mac"]):
+            pass

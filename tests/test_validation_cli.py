@@ -176,6 +176,8 @@ ERRORS = [
     (["validate", "fft-grid", "--threads", "99"], "--threads must be a whole number from 0"),
     (["validate", "stiff-membrane", "--viscosities", "0"], "--viscosities must be comma-separated numbers > 0 cP"),
     (["validate", "stiff-membrane", "--tether-stiffnesses", "1e10"], "--tether-stiffnesses: the solver 'lbm' has no tethered walls"),
+    (["validate", "couette", "--set", "grid=mac"], "--set 'grid=mac': must be SECTION.KEY=VALUE"),
+    (["validate", "couette", "--set"], "--set needs SECTION.KEY=VALUE"),
     (["bench", "fftns", "--grid", "hexagonal"], "--grid must be one of 'collocated', 'mac'"),
     (["validate", "compare", "--scene", "/nonexistent/s.toml"],
      "--scene must be a scene TOML file that exists"),

@@ -288,13 +288,25 @@ class RunRows:
             if line.strip():
                 try:
                     d = json.loads(line)
-                    self._done[self._text(d["key"])] = d["row"]
+                    self._done[self._text(d["key"], context=False)] = d["row"]
                 except (ValueError, KeyError, TypeError):
                     continue        # a line cut short by a kill: that run is made again
 
-    def _text(self, key) -> str:
+    def _text(self, key, context: bool = True) -> str:
+        """The key as text; ``context``: with the scene overrides in force (not for keys read
+        back from the file, which hold their own)."""
         from ibframe.cli import _plain
+        if context:
+            key = self._with_overrides(key)
         return json.dumps(self._strip(_plain(key)), sort_keys=True)
+
+    @staticmethod
+    def _with_overrides(key):
+        """The key with the scene overrides in force (``--set``: :func:`ibframe.scene.
+        scene_overrides`), which change every run's answer; none: the key as it is."""
+        from ibframe.scene import _CONTEXT_OVERRIDES
+        ov = _CONTEXT_OVERRIDES.get()
+        return {**key, "scene_overrides": list(ov)} if ov and isinstance(key, dict) else key
 
     def _strip(self, key):
         if isinstance(key, dict):
@@ -321,7 +333,8 @@ class RunRows:
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             with open(self.path, "a") as f:
-                f.write(json.dumps({"key": _plain(key), "row": _plain(row)}) + "\n")
+                f.write(json.dumps({"key": _plain(self._with_overrides(key)),
+                                    "row": _plain(row)}) + "\n")
                 f.flush()
         return row
 
