@@ -312,7 +312,8 @@ def test_stiff_membrane_steps_up_above_the_seeds_dt_for_a_scheme_stable_there(mo
     from validation.cases import stiff_membrane as sm
     tried = []
 
-    def fake(solver, scheme, dt, steps=2000, area_modulus=None, label=None, why=None, cell=None):
+    def fake(solver, scheme, dt, steps=2000, area_modulus=None, label=None, why=None, cell=None,
+             sections=None):
         tried.append(dt)
         if dt > limit and why is not None:
             why[dt] = "GMRES did not reach"

@@ -56,3 +56,5 @@ def test_the_verdict_reads_the_finest_grid_against_the_stated_bounds():
                     "within 0.020 um (alike), translation within 5% from a gap of 1 um")
     r["differences"][2]["rotation_relative_difference"] = 0.06
     assert "rotation within 6.0% (NOT alike)" in near_wall.verdict(r)[0]
+    r["kind"] = "rbc"
+    assert "rotation not compared (the membrane tank-treads)" in near_wall.verdict(r)[0]

@@ -163,17 +163,20 @@ def test_quick_whole_blood_scenes_pack_and_run_below_the_membrane_limit(hct):
 def test_scene_overrides_reach_every_scene_loaded_and_skip_other_solvers_tables():
     """``ibframe validate CASE --set ...``: within scene_overrides every load_scene applies the
     settings after the scene's own; a setting of another solver's table is skipped by that
-    scene (an LBM scene ignores fftns.grid); outside the block nothing is applied."""
+    scene (an LBM scene ignores fftns.grid); outside the block nothing is applied (the
+    default grid is 'mac')."""
     from ibframe.scene import load_scene, scene_overrides
     from tests.scenes import scene_dict
-    with scene_overrides(["fftns.grid=mac", 'time.dt="2e-7 s"']):
+    with scene_overrides(["fftns.grid=collocated", 'time.dt="2e-7 s"']):
         fft = load_scene(scene_dict("periodic", "fftns"))
         lbm = load_scene(scene_dict("periodic", "lbm"))
         again = load_scene(fft)
-    assert fft.solver_options.grid == "mac" and again.solver_options.grid == "mac"
+    assert load_scene(scene_dict("periodic", "fftns")).solver_options.grid == "mac"
+    assert fft.solver_options.grid == "collocated" and again.solver_options.grid == "collocated"
     assert fft.time.dt == pytest.approx(2e-7) and lbm.time.dt == pytest.approx(2e-7)
     assert lbm.solver == "lbm"
-    assert load_scene(scene_dict("periodic", "fftns")).solver_options.grid == "collocated"
+    assert load_scene(scene_dict("periodic", "fftns", time={"dt": "1e-7 s"})).time.dt == \
+        pytest.approx(1e-7)
     with pytest.raises(ibframe.SceneError, match="must be SECTION.KEY=VALUE"):
         with scene_overrides(["grid=mac"]):
             pass

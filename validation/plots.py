@@ -196,6 +196,9 @@ def plot_stability_limits(result: dict, path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     rows = result["results"]
     visc = [r for r in rows if r.get("modulus") == "viscosity"]
+    if visc:    # the Table I search at the case's own viscosity is the sweep's reference point
+        visc += [r for r in rows if r.get("modulus", "area") == "area" and r.get("value") == 500.0
+                 and "viscosity_Pa_s" in r]
     teth = [r for r in rows if r.get("modulus") == "tether"]
     panels = [p for p in (("viscosity", visc), ("tether", teth)) if p[1]]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.4), dpi=120,
@@ -205,20 +208,22 @@ def plot_stability_limits(result: dict, path) -> Path:
     for ax, (kind, rr) in zip(axes[0], panels):
         for r in rr:
             col = colours.setdefault(r["scheme"], f"C{len(colours)}")
-            x = (r["tau_at_limit"] if lbm else r["value"]) if kind == "viscosity" else r["value"]
+            x = ((r["tau_at_limit"] if lbm else r["viscosity_Pa_s"] * 1e3)
+                 if kind == "viscosity" else r["value"])
             lower = r["bracket"][1] is None
             ax.loglog([x], [r["dt_max_s"]], "^" if lower else "o", color=col,
                       mfc="none" if lower else col, ms=9 if lower else 6)
             if kind == "viscosity" and lbm:
-                ax.annotate(f"{r['value']:g} cP", (x, r["dt_max_s"]), fontsize=6,
+                ax.annotate(f"{r['viscosity_Pa_s'] * 1e3:g} cP", (x, r["dt_max_s"]), fontsize=6,
                             xytext=(3, 3), textcoords="offset points")
         for scheme, col in colours.items():
             ax.plot([], [], "o", color=col, label=scheme)
         if kind == "viscosity":
             ref = [r for r in rr if r["scheme"] == rr[0]["scheme"]]
-            base = min(ref, key=lambda r: abs(r["value"] - 1.2))
-            xs = np.array(sorted((r["tau_at_limit"] if lbm else r["value"]) for r in ref))
-            x0 = base["tau_at_limit"] if lbm else base["value"]
+            base = min(ref, key=lambda r: abs(r["viscosity_Pa_s"] - 1.2e-3))
+            xs = np.array(sorted((r["tau_at_limit"] if lbm else r["viscosity_Pa_s"] * 1e3)
+                                 for r in ref))
+            x0 = base["tau_at_limit"] if lbm else base["viscosity_Pa_s"] * 1e3
             ax.plot(xs, np.full_like(xs, base["dt_max_s"]), "k--", lw=0.8,
                     label="inertial law (no viscosity)")
             if not lbm:

@@ -17,11 +17,12 @@ class FFTNSOptions:
 
     advection: bool = True
     """Keep the advection term (Navier-Stokes); false drops it (Stokes flow, for Re << 1)."""
-    grid: Literal["collocated", "mac"] = "collocated"
-    """Where the velocity lives: 'collocated' (both components at the cell centres, centred
-    differences: Peskin 2002's scheme, IB2d's) or 'mac' (staggered: u_x on the x-faces, u_y on
-    the y-faces, compact differences, each component spread and interpolated on its own faces;
-    no pressure-free checkerboard modes)."""
+    grid: Literal["collocated", "mac"] = "mac"
+    """Where the velocity lives: 'mac' (the default: staggered, u_x on the x-faces, u_y on the
+    y-faces, compact differences, each component spread and interpolated on its own faces; no
+    pressure-free checkerboard modes; membranes leak 10-90x less, ``ibframe validate fft-grid``)
+    or 'collocated' (both components at the cell centres, centred differences: Peskin 2002's
+    scheme, IB2d's; the default before 2026-12-24)."""
     tether_stiffness: Quantity("force_density", gt=0) = 1.0e10
     """Stiffness kappa of the springs tying wall markers to their targets, per unit wall length
     (traction per unit displacement), e.g. '1e10 N/m^3'; a marker's spring constant is kappa

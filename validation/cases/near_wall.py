@@ -184,7 +184,8 @@ ALIKE = {"rate": 0.05, "drift_m": 0.05e-6}
 
 def verdict(r: dict) -> list[str]:
     """The seed's claim tested at the finest grid, one line per solver pair: within :data:`ALIKE`
-    for rotation and lateral drift at every gap, and from which gap on for translation."""
+    for rotation (a platelet's; not a red cell's, whose membrane tank-treads) and lateral drift
+    at every gap, and from which gap on for translation."""
     out = []
     if not r["differences"]:
         return out
@@ -193,13 +194,19 @@ def verdict(r: dict) -> list[str]:
     for s, a in pairs:
         dd = sorted((d for d in r["differences"] if d["n_across"] == n and d["solver"] == s
                      and d["against"] == a), key=lambda d: d["gap_um"])
-        rot = max(abs(d["rotation_relative_difference"]) for d in dd)
         drift = max(abs(d["drift_difference_m"]) for d in dd)
         far = [d["gap_um"] for d in dd if all(abs(e["velocity_relative_difference"])
                                               <= ALIKE["rate"] for e in dd
                                               if e["gap_um"] >= d["gap_um"])]
-        out.append(f"{s} against {a} at {n} across: rotation within {rot:.1%} "
-                   f"({'alike' if rot <= ALIKE['rate'] else 'NOT alike'}), lateral drift within "
+        if r.get("kind", "platelet") == "rbc":
+            # a red cell's membrane tank-treads: its marker's turning rate is near 0, not a
+            # rigid rotation, and its relative difference says nothing
+            turn = "rotation not compared (the membrane tank-treads)"
+        else:
+            rot = max(abs(d["rotation_relative_difference"]) for d in dd)
+            turn = (f"rotation within {rot:.1%} "
+                    f"({'alike' if rot <= ALIKE['rate'] else 'NOT alike'})")
+        out.append(f"{s} against {a} at {n} across: {turn}, lateral drift within "
                    f"{drift * 1e6:.3f} um ({'alike' if drift <= ALIKE['drift_m'] else 'NOT alike'}),"
                    " translation within " f"{ALIKE['rate']:.0%} "
                    + (f"from a gap of {min(far):g} um" if far else "at no gap measured"))

@@ -100,6 +100,11 @@ def _tg_run(solver, n, dt, t_end, collision="bgk", extra=None, label=None):
     exact = u0 * math.exp(-2 * NU * k * k * t)
     lam_h = (8.0 / h ** 2) * math.sin(k * h / 2) ** 2  # -symbol of the 5-point Laplacian
     semi = u0 * math.exp(-NU * lam_h * t)
+    if sim.solver.staggered:
+        # on a MAC grid the centre values given are averaged to the faces and the output
+        # averaged back (FFTNSSolver.initialize, .fields): each average multiplies this mode by
+        # cos(k h / 2), so the scheme's exact semi-discrete answer carries cos^2(k h / 2)
+        semi = semi * math.cos(k * h / 2) ** 2
     return u, exact, semi, e0, sim.solver.kinetic_energy(), t, res.steps, wall, res.report
 
 
