@@ -96,9 +96,25 @@ def test_rows_made_under_scene_overrides_are_kept_apart(tmp_path):
     from ibframe.scene import scene_overrides
     path = tmp_path / "rows.jsonl"
     RunRows(path).put({"a": 1}, {"x": 1})
-    with scene_overrides(["fftns.grid=mac"]):
+    with scene_overrides(['ib.delta="cosine4"']):
         rows = RunRows(path)
         assert rows.get({"a": 1}) is None
         rows.put({"a": 1}, {"x": 2})
         assert RunRows(path).get({"a": 1}) == {"x": 2}
     assert RunRows(path).get({"a": 1}) == {"x": 1}
+
+
+def test_fft_rows_kept_before_the_grid_entry_are_collocated_runs(tmp_path):
+    """solver_settings puts the FFT grid in the key: a row kept without it (collocated, the
+    default until 2026-12-24) is read back under --set fftns.grid=collocated only, not as a run
+    on today's default grid (mac); LBM keys are left as they were."""
+    from ibframe.scene import scene_overrides
+    from validation.base import SOLVER_SETTINGS_ADDED, solver_settings
+    path = tmp_path / "rows.jsonl"
+    RunRows(path).put({"solver": "fftns", "a": 1}, {"x": 1})
+    rows = RunRows(path, added=SOLVER_SETTINGS_ADDED)
+    assert solver_settings("fftns") == {"fftns_grid": "mac"} and solver_settings("lbm") == {}
+    assert rows.get({"solver": "fftns", "a": 1, **solver_settings("fftns")}) is None
+    with scene_overrides(["fftns.grid=collocated"]):
+        key = {"solver": "fftns", "a": 1, **solver_settings("fftns")}
+        assert RunRows(path, added=SOLVER_SETTINGS_ADDED).get(key) == {"x": 1}

@@ -305,8 +305,9 @@ class RunRows:
         """The key with the scene overrides in force (``--set``: :func:`ibframe.scene.
         scene_overrides`), which change every run's answer; none: the key as it is."""
         from ibframe.scene import _CONTEXT_OVERRIDES
-        ov = _CONTEXT_OVERRIDES.get()
-        return {**key, "scene_overrides": list(ov)} if ov and isinstance(key, dict) else key
+        ov = [o for o in _CONTEXT_OVERRIDES.get()
+              if o.partition("=")[0].strip() not in CAPTURED_OVERRIDES]
+        return {**key, "scene_overrides": ov} if ov and isinstance(key, dict) else key
 
     def _strip(self, key):
         if isinstance(key, dict):
@@ -337,6 +338,30 @@ class RunRows:
                                     "row": _plain(row)}) + "\n")
                 f.flush()
         return row
+
+
+#: scene overrides whose effect a kept run's key already holds (:func:`solver_settings`), so
+#: they do not also enter it as an override
+CAPTURED_OVERRIDES = {"fftns.grid"}
+
+#: :class:`RunRows` ``added`` for :func:`solver_settings`: rows kept before it ran on the FFT
+#: solver's collocated grid (the default until 2026-12-24)
+SOLVER_SETTINGS_ADDED = {"fftns_grid": "collocated"}
+
+
+def solver_settings(solver: str) -> dict:
+    """The solver's settings that change a kept run's answer but are not a case option, as the
+    scenes built now get them (``--set`` included): {"fftns_grid": ...} on the FFT solver (its
+    default grid changed on 2026-12-24: rows kept before, which lack the entry, are read back
+    as collocated runs, with ``added`` = :data:`SOLVER_SETTINGS_ADDED`), {} otherwise. For the
+    keys of :class:`RunRows`."""
+    if solver != "fftns":
+        return {}
+    from ibframe.scene import load_scene
+    raw = {"solver": "fftns", "fluid": {"viscosity": "1 cP"},
+           "domain": {"length": "8 um", "width": "8 um", "h": "1 um", "y_boundary": "periodic"},
+           "time": {"dt": "1e-7 s", "duration": "1e-6 s"}}
+    return {"fftns_grid": load_scene(raw).solver_options.grid}
 
 
 def Choice(*values: str):

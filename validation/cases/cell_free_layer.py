@@ -28,8 +28,8 @@ import numpy as np
 
 from ibframe.errors import IbframeWarning
 
-from ..base import Case, Choice, Integer, Integers, OutputPath, Real, RunRows, SolverName, \
-    Threads, Time, options, plan_steps, run_sim
+from ..base import SOLVER_SETTINGS_ADDED, Case, Choice, Integer, Integers, OutputPath, Real, \
+    RunRows, SolverName, Threads, Time, options, plan_steps, run_sim, solver_settings
 from . import _cell_motion as cm
 from ._common import DENSITY, VISCOSITY
 
@@ -156,7 +156,8 @@ class LayerRecorder:
 def _one(o: Options, n: int, cells: list, kept: RunRows) -> dict:
     key = {"options": {k: v for k, v in dataclasses.asdict(o).items()
                        if k not in ("threads", "rows", "resolutions")}, "n": n,
-           "gap": "h of the coarsest grid"}     # rows packed at h/2 (before 2026-12-18) differ
+           "gap": "h of the coarsest grid",     # rows packed at h/2 (before 2026-12-18) differ
+           **solver_settings(o.solver)}
     row = kept.get(key)
     if row is not None:
         return dict(row)
@@ -209,7 +210,7 @@ def coarsest_within(rows: list, key: str = "cfl_membrane_mean_um",
 
 
 def run(o: Options) -> dict:
-    kept = RunRows(o.rows)
+    kept = RunRows(o.rows, added=SOLVER_SETTINGS_ADDED)
     cells = packed_cells(o)
     rows = [_one(o, n, cells, kept) for n in sorted(o.resolutions)]
     finest = rows[-1]

@@ -25,7 +25,7 @@ from structures.membrane import RBC_PRESETS
 import dataclasses
 
 from ..base import Case, Choice, Integer, OutputPath, Real, Reals, RunRows, SolverName, Switch, \
-    Threads, options, plan_steps
+    Threads, options, plan_steps, solver_settings
 from . import _cell_motion as cm
 from . import rbc_shear as rs
 
@@ -131,7 +131,8 @@ def run(o: Options) -> dict:
             plans.append((EB, g, so, s, rs.scene(so, s)))
     todo = []
     for i, p in enumerate(plans):
-        key = {k: v for k, v in dataclasses.asdict(p[2]).items() if k != "threads"}
+        key = {**{k: v for k, v in dataclasses.asdict(p[2]).items() if k != "threads"},
+               **solver_settings(o.solver)}
         row = kept.get(key)
         if row is None:
             todo.append((i, key, p))

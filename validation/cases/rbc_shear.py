@@ -18,8 +18,8 @@ from pydantic import BeforeValidator
 
 from structures.membrane import DYN_CM, DYN_PER_CM, RBC_PRESETS
 
-from ..base import (Case, Choice, Integer, OptionError, Real, SolverName, Switch, Threads, Time,
-                    options, plan_steps)
+from ..base import (SOLVER_SETTINGS_ADDED, Case, Choice, Integer, OptionError, Real, SolverName,
+                    Switch, Threads, Time, options, plan_steps)
 from . import _cell_motion as cm
 from ._common import check_scenes
 
@@ -60,7 +60,7 @@ def _scheme_names() -> tuple:
 
 #: settings added to Options after rows of the many-run cases (rbc-stiffness, rbc-regimes)
 #: were first kept, with the value those rows ran at (validation.base.RunRows' ``added``)
-ADDED_SETTINGS = {"scheme": "explicit", "advection": True}
+ADDED_SETTINGS = {"scheme": "explicit", "advection": True, **SOLVER_SETTINGS_ADDED}
 
 
 @options

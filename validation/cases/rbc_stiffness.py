@@ -20,7 +20,7 @@ import numpy as np
 from ibframe.errors import IbframeWarning
 
 from ..base import Case, Integer, OutputPath, Reals, Real, RunRows, SolverName, Switch, Threads, \
-    options, plan_steps
+    options, plan_steps, solver_settings
 from . import _cell_motion as cm
 from ._common import log_bisect, trial_is_stable
 from . import rbc_shear as rs
@@ -146,7 +146,8 @@ _KEEP = ("regime", "inclination_deg", "swing_deg", "axis_ratio", "axis_ratio_mom
 def _one(o: Options, K: float, spacing: float, stability: bool, kept: RunRows) -> dict:
     so = _shear_options(o, K, spacing)
     key = {"run": {k: v for k, v in dataclasses.asdict(so).items() if k != "threads"},
-           "stability_steps": o.stability_steps if stability else None}
+           "stability_steps": o.stability_steps if stability else None,
+           **solver_settings(o.solver)}
     row = kept.get(key)
     if row is not None:
         return dict(row)
