@@ -72,6 +72,7 @@ class IBCoupling:
             # the face grids' origins: u_x half a cell left of the centres, u_y half a cell below
             self._origins = ((grid.x0 - 0.5 * grid.h, grid.y0), (grid.x0, grid.y0 - 0.5 * grid.h))
             self._force_y = grid.zeros(2, dtype)
+        self._gather_y = None        # the y-faces' gather buffer (staggered)
         self.delta = get_delta(delta) if isinstance(delta, str) else delta
         self.dtype = np.dtype(dtype)
         self._force = grid.zeros(2, self.dtype)
@@ -172,7 +173,9 @@ class IBCoupling:
             out = np.empty((st.n, 2), dtype=np.float64)
         if self.staggered:    # U_x from the x-faces' stencils, U_y from the y-faces'
             _kernels.interpolate_stencil(st.x.W, st.x.I, u, self.delta.support, out)
-            uy = np.empty_like(out)
+            uy = self._gather_y
+            if uy is None or uy.shape != out.shape:
+                uy = self._gather_y = np.empty_like(out)
             _kernels.interpolate_stencil(st.y.W, st.y.I, u, self.delta.support, uy)
             out[:, 1] = uy[:, 1]
             return out
