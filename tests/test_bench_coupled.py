@@ -6,9 +6,12 @@ import pytest
 from validation.bench.coupled import IB_PHASES, PHASES, Options, run
 
 
-def test_bench_coupled_report_is_consistent():
-    r = run(Options(steps=2, blocks=1))
-    assert r["markers"] == 38780 and r["cells"] == 140 and r["grid"] == [700, 350]
+@pytest.mark.parametrize("fluid", ["lbm", "fftns"])
+def test_bench_coupled_report_is_consistent(fluid):
+    """Both solvers (the FFT solver on its default staggered grid: two face grids' stencils)."""
+    r = run(Options(fluid=fluid, steps=2, blocks=1))
+    walls = 2 * 700 * 2 if fluid == "fftns" else 0       # two tethered walls, markers h/2 apart
+    assert r["markers"] == 38780 + walls and r["cells"] == 140 and r["grid"] == [700, 350]
     split = r["split_seconds"]
     assert set(split) == set(PHASES) and all(v > 0 for v in split.values())
     # one block: the step is exactly the sum of its timed phases

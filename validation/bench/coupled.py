@@ -168,12 +168,17 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     # the floor: bare memory traffic at the same stencils
     g = S.ib_grid
     nthreads = int(numba.get_num_threads())
-    P = _kernels.fast_offsets(sten.I, C.delta.support, g.nx, g.ny)
+    # (a staggered grid spreads and gathers once per face grid: twice one grid's traffic)
+    faces = (sten.x, sten.y) if hasattr(sten, "x") else (sten,)
     buf = np.zeros_like(f)
     Ub = np.empty_like(F)
-    floor = {"spread_bare": _median_time(lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k),
-             "interpolate_bare": _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k),
-             "clear": _median_time(lambda: _kernels.probe_clear(buf), k)}
+    floor = {"spread_bare": 0.0, "interpolate_bare": 0.0}
+    for one in faces:
+        P = _kernels.fast_offsets(one.I, C.delta.support, g.nx, g.ny)
+        floor["spread_bare"] += _median_time(
+            lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k)
+        floor["interpolate_bare"] += _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k)
+    floor["clear"] = _median_time(lambda: _kernels.probe_clear(buf), k)
     record.stop()
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "precision": str(f.dtype),
