@@ -82,3 +82,28 @@ def test_cell_measures_are_against_the_finest_run(tmp_path):
     assert ref["is_reference"] and ref["error"] is None and ref["n_across"] == 32
     assert np.isfinite(other["error"]) and 0 < other["error"] < 0.5e-6
     assert other["reference"] == {"n_across": 32, "dt_s": ref["dt_s"]}
+
+
+def test_kernels_and_grids_are_curves_each_with_its_own_reference(tmp_path):
+    """--kernels and --grids add curves: every combination on the FFT solver, the kernels only
+    on the LBM; each curve's finest run is its reference; each run's scene holds its setting."""
+    cell = {"kind": "platelet", "center": ["4 um", "8 um"]}
+    raw = scene_dict("couette", cells=[cell], domain={"h": "0.5 um"},
+                     time={"dt": "2e-8 s", "duration": "1e-6 s"})
+    o = compare.Options(scene=str(write_toml(tmp_path / "c.toml", raw)), solvers=("lbm", "fftns"),
+                        resolutions=(24, 32), kernels=("peskin4", "cosine4"),
+                        grids=("collocated", "mac"), threads=1)
+    assert [(s, v) for s in ("lbm", "fftns") for v in compare._settings(o, s)][:2] == [
+        ("lbm", {"kernel": "peskin4"}), ("lbm", {"kernel": "cosine4"})]
+    r = compare.run(o)
+    curves = {compare.curve(p) for p in r["points"]}
+    assert len(curves) == 2 + 4 and len(r["points"]) == 2 * len(curves)
+    assert ("fftns", "explicit", "cosine4", None, "mac") in curves
+    for key in curves:
+        mine = [p for p in r["points"] if compare.curve(p) == key]
+        ref = [p for p in mine if p["is_reference"]]
+        assert len(ref) == 1 and ref[0]["n_across"] == 32, key
+    assert r["varied"] == {"kernel": ["peskin4", "cosine4"], "grid": ["collocated", "mac"]}
+    raw0 = compare._variant(compare._base(o), o, "fftns", "explicit", 24, None, 0.5e-6, 2e-8,
+                            {"kernel": "cosine4", "grid": "collocated"})[0]
+    assert raw0["ib"]["delta"] == "cosine4" and raw0["fftns"]["grid"] == "collocated"

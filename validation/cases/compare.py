@@ -8,7 +8,9 @@ Each run is the scene with ``domain.h = W / n`` for every ``--resolutions`` n (n
 width W), on each solver and scheme, at each ``--dts`` dt or, without it, the automatic dt: the
 scene's dt scaled diffusively, dt_0 (h / h_0)^2 (which keeps the LBM's tau), and at most the
 largest dt the planner gives (:func:`ibframe.planner.largest_planned_dt`: 0.7 of the smallest
-estimated limit). The cells keep their marker spacing in units of h.
+estimated limit). The cells keep their marker spacing in units of h. ``--kernels``,
+``--presets`` and ``--grids`` (the FFT solver's) add curves: every combination asked, each with
+its own reference (``same``) or all against the first curve's finest run (``first``).
 
 The error of a run (``--metric``, default ``auto``):
 
@@ -27,7 +29,8 @@ The error of a run (``--metric``, default ``auto``):
 Every run keeps all the measures it can; ``error`` is the chosen one. A run that blows up
 (SimulationError) or that its solver refuses (SceneError) is a point too, drawn as a failure
 at the wall time it took. The figure: error against wall seconds, log-log, one curve per
-solver and scheme, the Pareto front (no other run both faster and more accurate) marked.
+solver, scheme and varied setting, the Pareto front (no other run both faster and more
+accurate) marked.
 """
 from __future__ import annotations
 
@@ -40,8 +43,9 @@ import numpy as np
 
 from ibframe.errors import IbframeWarning, SceneError, SimulationError
 
-from ..base import (Case, Choice, Integers, OptionError, Reals, SchemeNames, SolverNames, Threads,
-                    Time, options, plan_steps, run_sim)
+from ..base import (Case, Choice, Choices, Integers, OptionError, Reals, SchemeNames, SolverNames,
+                    Threads, Time, options, plan_steps, run_sim)
+from .kernel_mobility import KernelNames
 from .rbc_shear import _optional
 
 #: samples of the cells' centroids over a run
@@ -94,6 +98,15 @@ class Options:
     scheme: the solvers' differences included). Default same."""
     t_end: _optional(Time(gt=0)) = None
     """Simulated time of every run, e.g. '1 ms'. Default: the scene's time.duration."""
+    kernels: _optional(KernelNames()) = None
+    """Delta kernels (``ib.delta``), written a,b, one curve each, e.g. peskin4,cosine4.
+    Default: the scene's."""
+    presets: _optional(Choices("seed", "reduced")) = None
+    """Red-cell stiffness presets (every rbc's and the packing's ``preset``), written a,b, one
+    curve each. Default: the scene's."""
+    grids: _optional(Choices("collocated", "mac")) = None
+    """The FFT solver's grids (``fftns.grid``), written a,b, one curve each (the other solvers
+    run once). Default: the scene's."""
     threads: Threads() = 0
     """Threads (0: automatic). Default 0."""
 
@@ -115,9 +128,49 @@ def _resolutions(o: Options, scene) -> tuple:
     return tuple(sorted({max(4, n0 // 4), max(4, n0 // 2), n0}))
 
 
+#: the settings a curve can vary besides the solver and scheme: point key -> option
+VARIED = {"kernel": "kernels", "preset": "presets", "grid": "grids"}
+
+
+def _settings(o: Options, solver: str) -> list[dict]:
+    """Every combination of the asked kernels, presets and grids for one solver ({} entries
+    for what is not varied; grids only on the FFT solver)."""
+    out = [{}]
+    for key, opt in VARIED.items():
+        values = getattr(o, opt)
+        if not values or (key == "grid" and solver != "fftns"):
+            continue
+        out = [{**d, key: v} for d in out for v in values]
+    return out
+
+
+def curve(p: dict) -> tuple:
+    """A point's curve: solver, scheme and the varied settings (None where not varied)."""
+    return (p["solver"], p["scheme"]) + tuple(p.get(k) for k in VARIED)
+
+
+def curve_label(key: tuple) -> str:
+    return ", ".join(str(x) for x in key if x is not None)
+
+
+def _apply(raw: dict, var: dict) -> dict:
+    """The varied settings written into a scene dict."""
+    if "kernel" in var:
+        raw["ib"] = dict(raw.get("ib", {}), delta=var["kernel"])
+    if "preset" in var:
+        raw["cells"] = [dict(c, preset=var["preset"]) if c.get("kind", "rbc") == "rbc" else c
+                        for c in raw.get("cells", [])]
+        if raw.get("packing", {}).get("hematocrit"):
+            raw["packing"] = dict(raw["packing"], preset=var["preset"])
+    if "grid" in var:
+        raw["fftns"] = dict(raw.get("fftns", {}), grid=var["grid"])
+    return raw
+
+
 def _variant(base: dict, o: Options, solver: str, scheme: str, n: int, dt: "float | None",
-             h0: float, dt0: float) -> "tuple[dict, str]":
-    """The scene dict of one run and how its dt was chosen."""
+             h0: float, dt0: float, var: "dict | None" = None) -> "tuple[dict, str]":
+    """The scene dict of one run (``var``: the varied settings, :func:`_settings`) and how its dt
+    was chosen."""
     from ibframe.simulation import build
     from ibframe.planner import largest_planned_dt
     from ._common import stokes_if_needed
@@ -133,6 +186,7 @@ def _variant(base: dict, o: Options, solver: str, scheme: str, n: int, dt: "floa
         raw["checkpoint"] = dict(raw["checkpoint"], interval=None)
     if o.t_end is not None:
         raw["time"] = dict(raw.get("time", {}), duration=f"{o.t_end!r} s")
+    raw = _apply(raw, var or {})
     raw = stokes_if_needed(raw, solver, scheme)
     if dt is not None:
         raw["time"] = dict(raw["time"], dt=f"{dt!r} s")
@@ -304,17 +358,20 @@ def run(o: Options) -> dict:
         metric = "profile" if has_profile else "centroid_path"
     ns = _resolutions(o, sc)
     dts = tuple(o.dts) if o.dts else (None,)
-    combos = [(s, k, n, dt) for s in o.solvers for k in o.schemes for n in ns for dt in dts]
-    raws = [_variant(base, o, s, k, n, dt, sc.domain.h, sc.time.dt) for s, k, n, dt in combos]
+    combos = [(s, k, v, n, dt) for s in o.solvers for k in o.schemes for v in _settings(o, s)
+              for n in ns for dt in dts]
+    raws = [_variant(base, o, s, k, n, dt, sc.domain.h, sc.time.dt, v)
+            for s, k, v, n, dt in combos]
     plan_steps(sum(_steps(r) for r, _ in raws))
     points = []
-    for (s, k, n, dt), (raw, why) in zip(combos, raws):
-        row = _one(raw, f"{s} {k} {n} across")
-        points.append({"solver": s, "scheme": k, "n_across": n, "dt_rule": why, **row})
-    first = (o.solvers[0], o.schemes[0])
+    for (s, k, v, n, dt), (raw, why) in zip(combos, raws):
+        row = _one(raw, " ".join([s, k, *map(str, v.values()), f"{n} across"]))
+        points.append({"solver": s, "scheme": k, **{key: v.get(key) for key in VARIED},
+                       "n_across": n, "dt_rule": why, **row})
+    first = curve(points[0])
     for p in points:                          # the reference: finest grid, then smallest dt
-        key = (p["solver"], p["scheme"]) if o.reference == "same" else first
-        same = [q for q in points if (q["solver"], q["scheme"]) == key and q["outcome"] == "ran"]
+        key = curve(p) if o.reference == "same" else first
+        same = [q for q in points if curve(q) == key and q["outcome"] == "ran"]
         ref = max(same, key=lambda q: (q["n_across"], -q["dt_s"])) if same else None
         p["reference"] = None if ref is None else {"n_across": ref["n_across"],
                                                    "dt_s": ref["dt_s"]}
@@ -326,6 +383,8 @@ def run(o: Options) -> dict:
     return {"case": "compare", "scene": sc.name, "scene_file": o.scene, "metric": metric,
             "reference": o.reference,
             "solvers": list(o.solvers), "schemes": list(o.schemes), "resolutions": list(ns),
+            "varied": {key: list(getattr(o, opt)) for key, opt in VARIED.items()
+                       if getattr(o, opt)},
             "points": points, "pareto_front": front}
 
 
@@ -333,7 +392,7 @@ def summary(r: dict) -> list[str]:
     label, f = UNITS[r["metric"]]
     out = [f"  compare '{r['scene']}': {label} against wall seconds"]
     for p in r["points"]:
-        head = f"  {p['solver']:6s} {p['scheme']:9s} {p['n_across']:5d} across"
+        head = f"  {curve_label(curve(p)):24s} {p['n_across']:5d} across"
         if p["outcome"] != "ran":
             out.append(f"{head}: {p['outcome'].upper()} after {p['wall_seconds']:.3g} s: "
                        f"{p['message']}")
@@ -358,21 +417,22 @@ def figure(r: dict, path) -> list:
     pts = r["points"]
     good = [p for p in pts if p["error"] is not None and p["error"] > 0]
     lo = min((p["error"] * f for p in good), default=1.0)
-    groups = sorted({(p["solver"], p["scheme"]) for p in pts})
-    for (s, k) in groups:
-        mine = [p for p in good if (p["solver"], p["scheme"]) == (s, k)]
+    groups = sorted({curve(p) for p in pts}, key=str)
+    for key in groups:
+        name = curve_label(key)
+        mine = [p for p in good if curve(p) == key]
         mine.sort(key=lambda p: (p["dt_s"], p["n_across"]))
         if mine:
             line, = ax.loglog([p["wall_seconds"] for p in mine], [p["error"] * f for p in mine],
-                              "o-", label=f"{s}, {k}")
+                              "o-", label=name)
             for p in mine:
                 ax.annotate(f"{p['n_across']}", (p["wall_seconds"], p["error"] * f),
                             textcoords="offset points", xytext=(4, 3), fontsize=7)
-        bad = [p for p in pts if (p["solver"], p["scheme"]) == (s, k) and p["outcome"] != "ran"]
+        bad = [p for p in pts if curve(p) == key and p["outcome"] != "ran"]
         if bad:
             ax.scatter([max(p["wall_seconds"], 1e-3) for p in bad], [lo / 3] * len(bad),
                        marker="x", s=60, color="red", zorder=5,
-                       label=f"{s}, {k}: {len(bad)} failed / refused")
+                       label=f"{name}: {len(bad)} failed / refused")
     front = [pts[i] for i in r["pareto_front"]]
     if len(front) > 1:
         ax.loglog([p["wall_seconds"] for p in front], [p["error"] * f for p in front], "k--",
