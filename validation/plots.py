@@ -233,8 +233,7 @@ def plot_stability_limits(result: dict, path) -> Path:
         else:
             from solvers.fftns.solver import TETHER_DT_COEFF
             ks = np.array(sorted(r["value"] for r in rr))
-            rho = rr[0]["dt_max_s"] / rr[0]["c_tether"] if rr[0].get("c_tether") else None
-            if rho is not None:
+            if rr[0].get("c_tether"):      # sqrt(rho h) = (dt / c) sqrt(kappa)
                 scale = rr[0]["dt_max_s"] / rr[0]["c_tether"] * np.sqrt(rr[0]["value"])
                 ax.loglog(ks, TETHER_DT_COEFF * scale / np.sqrt(ks), "k--", lw=0.8,
                           label=f"{TETHER_DT_COEFF} sqrt(rho h / kappa)")
