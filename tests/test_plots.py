@@ -469,3 +469,32 @@ def test_series_data_units_and_unwrapped_phase(tmp_path):
     np.testing.assert_allclose(cy, 25.0)
     np.testing.assert_allclose(phase, np.outer(t, [1, 2, 3]) * 1e4, atol=1e-9)
     assert ratio.shape == (8, 3)
+
+
+def test_stability_limits_chart_draws_the_tether_law_and_tau(tmp_path, saved_axes):
+    """plot_stability_limits: the tether panel's dashed law is TETHER_DT_COEFF sqrt(rho h /
+    kappa) (from each row's c_tether), the LBM's viscosity panel is drawn against tau."""
+    import math
+
+    from solvers.fftns.solver import TETHER_DT_COEFF
+    from validation.plots import plot_stability_limits
+    rho_h = 1000.0 * 1e-6 / 7
+    rows = [{"scheme": "explicit", "modulus": "tether", "value": k, "bracket": [1, 2],
+             "dt_max_s": 3.3 * math.sqrt(rho_h / k), "c_tether": 3.3} for k in (1e11, 1e12)]
+    plot_stability_limits({"solver": "fftns", "seed_dt_s": 2e-8, "results": rows},
+                          tmp_path / "t.png")
+    (ax,) = saved_axes["axes"]
+    law = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"][0]
+    k, y = law.get_data()
+    assert list(k) == [1e11, 1e12]
+    assert y == pytest.approx([TETHER_DT_COEFF * math.sqrt(rho_h / x) for x in k], rel=1e-9)
+    visc = [{"scheme": "explicit", "modulus": "viscosity", "value": v, "bracket": [1, 2],
+             "dt_max_s": 3e-9, "viscosity_Pa_s": v * 1e-3, "tau_at_limit": 0.5 + v}
+            for v in (0.4, 1.2, 4.0)]
+    plot_stability_limits({"solver": "lbm", "seed_dt_s": 2e-8, "results": visc},
+                          tmp_path / "v.png")
+    (ax,) = saved_axes["axes"]
+    assert "tau" in ax.get_xlabel()
+    xs = sorted(float(ln.get_xdata()[0]) for ln in ax.get_lines() if ln.get_marker() == "o"
+                and len(ln.get_xdata()) == 1)
+    assert xs == pytest.approx([0.9, 1.7, 4.5])
