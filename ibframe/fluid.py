@@ -70,6 +70,9 @@ class FluidSolver(abc.ABC):
     #: x-faces half a cell left of :attr:`ib_grid`'s nodes, component 1 on the y-faces half a
     #: cell below (the coupling then spreads and interpolates each on its own faces)
     staggered: bool = False
+    #: options of the solver's table whose default changed after they existed: a saved scene
+    #: (a checkpoint's) without the key ran at this value, not at today's default
+    former_defaults: "dict[str, object]" = {}
     ib_grid: IBGrid
     dt: float
     t: float = 0.0

@@ -361,7 +361,7 @@ class Simulation:
                              f"'{ck['solver']}' solver, this scene runs on '{self.scene.solver}'")
         mine, theirs = _scene_core(scene_to_json(self.scene)), _scene_core(ck["scene"])
         if mine != theirs:
-            diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+            diff = _differences(mine, theirs)
             raise SceneError(f"--restart {str(path)!r}: the checkpoint is of a different scene "
                              f"(differs in: {', '.join(diff)})")
         if ck["t"] > self.scene.time.duration * (1 + 1e-9):
@@ -603,11 +603,35 @@ class Simulation:
         return cbs
 
 
+def _differences(mine: dict, theirs: dict) -> list[str]:
+    """The keys two scene dicts differ in: 'section.key' within tables, else the section."""
+    out = []
+    for k in sorted(set(mine) | set(theirs)):
+        a, b = mine.get(k), theirs.get(k)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += [f"{k}.{j}" for j in sorted(set(a) | set(b)) if a.get(j) != b.get(j)]
+        else:
+            out.append(k)
+    return out
+
+
 def _scene_core(scene_json: str) -> dict:
     """What of a saved scene (JSON) a restart must keep: all but its output, machine and
     checkpoint tables, its duration (a longer one extends the run) and the tables of solvers it
-    does not use; defaults filled in for keys added since it was written."""
+    does not use; defaults filled in for keys added since it was written (the solver's
+    ``former_defaults`` for keys whose default changed since)."""
     d = json.loads(scene_json)
+    from .registry import get_solver
+    try:
+        former = get_solver(d.get("solver")).former_defaults
+    except Exception:        # noqa: BLE001 (an unknown solver: the comparison says so)
+        former = {}
+    table = d.get(d.get("solver"))
+    if isinstance(table, dict):
+        for k, v in former.items():
+            table.setdefault(k, v)
     try:
         d = json.loads(scene_to_json(scene_from_dict(d)))
     except SceneError:

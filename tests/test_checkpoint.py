@@ -237,3 +237,29 @@ def test_checkpoint_from_before_a_new_scene_key_restarts(tmp_path):
     sim = ibframe.build(scene("lbm"))
     sim.run(progress=False, directory=b, restart=ck)
     assert sim.solver.t == pytest.approx(3e-6) and sim.solver.step_count == 150
+
+
+def test_an_fft_checkpoint_of_the_other_grid_is_refused_with_the_key(tmp_path):
+    """A checkpoint written on the collocated grid before the grid existed (no fftns.grid in
+    its scene or state) restarts with fftns.grid = 'collocated' (the solver's former default);
+    on today's default (mac) the restart is refused naming fftns.grid, before any step."""
+    import json
+    b = tmp_path / "b"
+    col = scene("fftns", cells=False, fftns={"grid": "collocated"})
+    ibframe.build(col).run(duration=1.2e-6, progress=False, directory=b)
+    ck = sorted(b.glob("ck_step*.ckpt.h5"))[-1]
+    with h5py.File(ck, "r+") as f:        # as written before the grid existed
+        del f["solver"].attrs["grid"]
+        raw = json.loads(f.attrs["scene"])
+        del raw["fftns"]["grid"]
+        f.attrs["scene"] = json.dumps(raw)
+    sim = ibframe.build(scene("fftns", cells=False))
+    assert sim.solver.config.grid == "mac"
+    with pytest.raises(ibframe.SceneError, match=r"different scene \(differs in: fftns.grid\)"):
+        sim.run(progress=False, directory=b, restart=ck)
+    # the solver's own guard, should a state of the other grid reach it
+    with pytest.raises(ValueError, match=r"'collocated' grid.*--set fftns.grid=collocated"):
+        sim.solver.load_state({**sim.solver.state(), "grid": "collocated"})
+    sim = ibframe.build(scene("fftns", cells=False, fftns={"grid": "collocated"}))
+    sim.run(progress=False, directory=b, restart=ck)
+    assert sim.solver.step_count == 150

@@ -112,6 +112,9 @@ class FFTNSSolver(FluidSolver):
     options = FFTNSOptions
     machine_options = FFTNSMachine
     option_noun = "an FFT-solver option"
+    #: a checkpoint's scene without fftns.grid ran on the collocated grid (the default until
+    #: 2026-12-24)
+    former_defaults = {"grid": "collocated"}
 
     def __init__(self, config: FFTNSConfig):
         self.config = c = config
@@ -367,9 +370,16 @@ class FFTNSSolver(FluidSolver):
 
     def state(self) -> dict:
         return {"_u": self._u.copy(), "_uh": self._uh.copy(), "t": self.t,
-                "step_count": self.step_count}
+                "step_count": self.step_count, "grid": self.config.grid}
 
     def load_state(self, state: dict) -> None:
+        """Restore :meth:`state`. A state of the other grid is refused (a checkpoint without a
+        grid is collocated: it was written before the MAC grid existed)."""
+        grid = str(state.get("grid", "collocated"))
+        if grid != self.config.grid:
+            raise ValueError(f"checkpoint: the FFT solver's state is on the '{grid}' grid and "
+                             f"this run's fftns.grid is '{self.config.grid}' (the default became "
+                             f"'mac' on 2026-12-24): restart with --set fftns.grid={grid}")
         for k in ("_u", "_uh"):
             a = getattr(self, k)
             if a.shape != state[k].shape:
