@@ -63,13 +63,13 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
-from ._vec4 import axpy4x4, dot4x4, prefetch_rows4
+from ._vec4 import axpy4x4, axpy4x4_one, dot4x4, prefetch_rows4
 
 #: the first 16 hex digits of the SHA-256 of ibframe/_vec4.py. numba refreshes a cached kernel
 #: only when the kernel's own file changes, and the vector intrinsics are compiled into the
 #: kernels here: a test fails when _vec4.py changes and this line does not, and changing this
 #: line changes this file, so the kernels are compiled again
-VEC4_SHA256 = "d0088458d4ecaee0"
+VEC4_SHA256 = "8b19851fe3636c74"
 from .delta import DeltaKernel
 
 __all__ = [
@@ -77,6 +77,8 @@ __all__ = [
     "stencil_buffers",
     "spread_stencil",
     "interpolate_stencil",
+    "spread_stencil_staggered",
+    "interpolate_stencil_staggered",
     "advance_markers",
     "zero_rows",
 ]
@@ -418,6 +420,134 @@ def interpolate_stencil(W, I, u, support, out):
             out[k, 1] = dot4x4(u, p + ny * nx, nx, w0, w1, w2, w3, v0, v1, v2, v3)
         else:
             _gather_general(k, W, I, u, support, nx, ny, out)
+
+
+# ---------------------------------------------------------------------------
+# a staggered (MAC) grid: each component with the stencils of its own faces
+# ---------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=False)
+def _scatter_rows_one(k, W, I, a, out, c, support, nx, ny, r0, r1):
+    """:func:`_scatter_rows` for one component c (force density a): the same terms."""
+    j = I[1, k] - 1
+    for b in range(support):
+        j += 1
+        if j == ny:
+            j = 0
+        if j < r0 or j >= r1:
+            continue
+        wyb = W[support + b, k]
+        i = I[0, k]
+        for e in range(support):
+            w = W[e, k]
+            out[c, j, i] += wyb * (a * w)
+            i += 1
+            if i == nx:
+                i = 0
+
+
+@njit(cache=True, fastmath=False)
+def _spread_part_staggered(r0, r1, Wx, Ix, Wy, Iy, F, out, inv_h2, support, accumulate):
+    """The rows [r0, r1) of :func:`spread_stencil_staggered`, as :func:`_spread_part` but
+    component 0 with the stencils (Wx, Ix) and component 1 with (Wy, Iy), one pass over the
+    markers."""
+    ny = out.shape[1]
+    nx = out.shape[2]
+    plane = ny * nx
+    if r0 >= r1:
+        return
+    if not accumulate:
+        zero_rows(out, r0, r1)
+    # the two components are written out (choosing between the arrays in the loop costs a
+    # reference-count pair per marker: measured 2x slower)
+    for k in range(F.shape[0]):
+        i0 = Ix[0, k]
+        j0 = Ix[1, k]
+        if i0 >= 0 and not (j0 + support <= ny and (j0 >= r1 or j0 + support <= r0)):
+            a = F[k, 0] * inv_h2
+            if support == 4 and j0 >= r0 and j0 + 4 <= r1 and i0 + 4 <= nx:
+                axpy4x4_one(out, j0 * nx + i0, nx, a, Wx[0, k], Wx[1, k], Wx[2, k], Wx[3, k],
+                            Wx[4, k], Wx[5, k], Wx[6, k], Wx[7, k])
+            else:
+                _scatter_rows_one(k, Wx, Ix, a, out, 0, support, nx, ny, r0, r1)
+        i0 = Iy[0, k]
+        j0 = Iy[1, k]
+        if i0 >= 0 and not (j0 + support <= ny and (j0 >= r1 or j0 + support <= r0)):
+            a = F[k, 1] * inv_h2
+            if support == 4 and j0 >= r0 and j0 + 4 <= r1 and i0 + 4 <= nx:
+                axpy4x4_one(out, plane + j0 * nx + i0, nx, a, Wy[0, k], Wy[1, k], Wy[2, k],
+                            Wy[3, k], Wy[4, k], Wy[5, k], Wy[6, k], Wy[7, k])
+            else:
+                _scatter_rows_one(k, Wy, Iy, a, out, 1, support, nx, ny, r0, r1)
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def spread_stencil_staggered(Wx, Ix, Wy, Iy, F, out, inv_h2, support, accumulate, nparts):
+    """Scatter-add on a staggered grid (Crowl & Fogelson 2010, eq. 8, per component; Peskin
+    2002, section 9): ``out[0]`` (+)= the spread of F[:, 0] with the x-faces' stencils (Wx, Ix),
+    ``out[1]`` (+)= that of F[:, 1] with the y-faces' (Wy, Iy); arguments otherwise as
+    :func:`spread_stencil`. Race-free by owning rows, as it; bitwise what two calls of
+    :func:`spread_stencil` (one per stencil, each component kept from its own) give, at half
+    their work."""
+    ny = out.shape[1]
+    nparts = max(1, min(nparts, ny))
+    bounds = _row_parts(Ix, ny, nparts)
+    for t in prange(nparts):
+        _spread_part_staggered(bounds[t], bounds[t + 1], Wx, Ix, Wy, Iy, F, out, inv_h2,
+                               support, accumulate)
+
+
+@njit(cache=True, fastmath=False)
+def _gather_one(k, W, I, u, c, support, nx, ny):
+    """:func:`_gather_general` for one component c: the same sums in the same order."""
+    acc = 0.0
+    j = I[1, k] - 1
+    for b in range(support):
+        j += 1
+        if j == ny:
+            j = 0
+        row = 0.0
+        i = I[0, k]
+        for a in range(support):
+            row += u[c, j, i] * W[a, k]
+            i += 1
+            if i == nx:
+                i = 0
+        acc += row * W[support + b, k]
+    return acc
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def interpolate_stencil_staggered(Wx, Ix, Wy, Iy, u, support, out):
+    """Gather on a staggered grid (Crowl & Fogelson 2010, eq. 9, per component): ``out[k, 0]``
+    from u[0] with the x-faces' stencils, ``out[k, 1]`` from u[1] with the y-faces'; otherwise
+    as :func:`interpolate_stencil`, whose per-component result it equals bitwise."""
+    n = out.shape[0]
+    ny = u.shape[1]
+    nx = u.shape[2]
+    plane = ny * nx
+    for k in prange(n):
+        ka = min(k + _AHEAD, n - 1)
+        prefetch_rows4(u, Ix[1, ka] * nx + Ix[0, ka], plane + Iy[1, ka] * nx + Iy[0, ka], nx)
+        i0 = Ix[0, k]                   # the components written out (as in the spread)
+        j0 = Ix[1, k]
+        if i0 < 0:
+            out[k, 0] = 0.0
+        elif support == 4 and i0 + 4 <= nx and j0 + 4 <= ny:
+            out[k, 0] = dot4x4(u, j0 * nx + i0, nx, Wx[0, k], Wx[1, k], Wx[2, k], Wx[3, k],
+                               Wx[4, k], Wx[5, k], Wx[6, k], Wx[7, k])
+        else:
+            out[k, 0] = _gather_one(k, Wx, Ix, u, 0, support, nx, ny)
+        i0 = Iy[0, k]
+        j0 = Iy[1, k]
+        if i0 < 0:
+            out[k, 1] = 0.0
+        elif support == 4 and i0 + 4 <= nx and j0 + 4 <= ny:
+            out[k, 1] = dot4x4(u, plane + j0 * nx + i0, nx, Wy[0, k], Wy[1, k], Wy[2, k],
+                               Wy[3, k], Wy[4, k], Wy[5, k], Wy[6, k], Wy[7, k])
+        else:
+            out[k, 1] = _gather_one(k, Wy, Iy, u, 1, support, nx, ny)
 
 
 @njit(parallel=True, cache=True, fastmath=False)

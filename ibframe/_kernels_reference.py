@@ -130,3 +130,22 @@ def interpolate_reference(u, X, h, x0, y0, kernel: DeltaKernel, periodic_y, out)
     jj, ii, w = _reference_stencils(X, h, x0, y0, kernel, nx, ny, periodic_y)
     for c in range(2):
         out[:, c] = np.sum(u[c][jj, ii].astype(np.float64) * w, axis=(1, 2))
+
+
+def spread_staggered_reference(X, F, out, h, x0, y0, kernel: DeltaKernel):
+    """Plain-numpy reference of :func:`ibframe._kernels.spread_stencil_staggered` on a periodic
+    grid of centres (x0, y0): component 0 spread on the x-faces (x0 - h/2, y0), component 1 on
+    the y-faces (x0, y0 - h/2), each added into ``out``."""
+    for c, (ox, oy) in enumerate(((x0 - 0.5 * h, y0), (x0, y0 - 0.5 * h))):
+        acc = np.zeros_like(out)
+        spread_reference(X, F, acc, h, ox, oy, kernel, True)
+        out[c] += acc[c]
+
+
+def interpolate_staggered_reference(u, X, h, x0, y0, kernel: DeltaKernel, out):
+    """Plain-numpy reference of :func:`ibframe._kernels.interpolate_stencil_staggered`: U_x from
+    u[0] on the x-faces, U_y from u[1] on the y-faces (periodic)."""
+    tmp = np.empty_like(out)
+    for c, (ox, oy) in enumerate(((x0 - 0.5 * h, y0), (x0, y0 - 0.5 * h))):
+        interpolate_reference(u, X, h, ox, oy, kernel, True, tmp)
+        out[:, c] = tmp[:, c]

@@ -19,7 +19,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["axpy4x4", "dot4x4", "prefetch_rows4"]
+__all__ = ["axpy4x4", "axpy4x4_one", "dot4x4", "prefetch_rows4"]
 
 _I32 = ir.IntType(32)
 
@@ -86,6 +86,35 @@ def axpy4x4(typingctx, arr, p, q, stride, a, c, wx0, wx1, wx2, wx3, wy0, wy1, wy
                 if vt != dvt:
                     new = builder.fptrunc(new, vt)
                 builder.store(new, ptr, align=size)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def axpy4x4_one(typingctx, arr, p, stride, a, wx0, wx1, wx2, wx3, wy0, wy1, wy2, wy3):
+    """arr[p + b*stride + i] += a * wx_i * wy_b for b, i in 0..3: one force component (a
+    staggered grid spreads each component with its own stencil). The same operations per
+    element as :func:`axpy4x4`, so the same bits."""
+    if not _float_array(arr):
+        return None
+    f8 = types.float64
+    sig = types.void(arr, types.intp, types.intp, f8, f8, f8, f8, f8, f8, f8, f8, f8)
+
+    def codegen(context, builder, signature, args):
+        arrv, p, stride, a = args[:4]
+        data, vt, dvt, size = _vec4_setup(context, builder, signature.args[0], arrv)
+        v = builder.fmul(_vec4_splat(builder, a), _vec4_of(builder, args[4:8]))
+        for b in range(4):
+            wyb = _vec4_splat(builder, args[8 + b])
+            ptr = _vec4_row_ptr(builder, data, p, stride, b, vt)
+            old = builder.load(ptr, align=size)
+            if vt != dvt:
+                old = builder.fpext(old, dvt)
+            new = builder.fadd(old, builder.fmul(wyb, v))
+            if vt != dvt:
+                new = builder.fptrunc(new, vt)
+            builder.store(new, ptr, align=size)
         return context.get_dummy_value()
 
     return sig, codegen

@@ -71,8 +71,6 @@ class IBCoupling:
                 raise ValueError("a staggered IB grid must be periodic in y")
             # the face grids' origins: u_x half a cell left of the centres, u_y half a cell below
             self._origins = ((grid.x0 - 0.5 * grid.h, grid.y0), (grid.x0, grid.y0 - 0.5 * grid.h))
-            self._force_y = grid.zeros(2, dtype)
-        self._gather_y = None        # the y-faces' gather buffer (staggered)
         self.delta = get_delta(delta) if isinstance(delta, str) else delta
         self.dtype = np.dtype(dtype)
         self._force = grid.zeros(2, self.dtype)
@@ -150,9 +148,7 @@ class IBCoupling:
         g = self.grid
         args = (1.0 / (g.h * g.h), self.delta.support, False, numba.get_num_threads())
         if self.staggered:    # each component on its faces: f_x from the x stencils, f_y the y
-            _kernels.spread_stencil(st.x.W, st.x.I, F, out, *args)
-            _kernels.spread_stencil(st.y.W, st.y.I, F, self._force_y, *args)
-            out[1] = self._force_y[1]
+            _kernels.spread_stencil_staggered(st.x.W, st.x.I, st.y.W, st.y.I, F, out, *args)
             return out
         _kernels.spread_stencil(st.W, st.I, F, out, *args)
         return out
@@ -172,12 +168,8 @@ class IBCoupling:
         if out is None:
             out = np.empty((st.n, 2), dtype=np.float64)
         if self.staggered:    # U_x from the x-faces' stencils, U_y from the y-faces'
-            _kernels.interpolate_stencil(st.x.W, st.x.I, u, self.delta.support, out)
-            uy = self._gather_y
-            if uy is None or uy.shape != out.shape:
-                uy = self._gather_y = np.empty_like(out)
-            _kernels.interpolate_stencil(st.y.W, st.y.I, u, self.delta.support, uy)
-            out[:, 1] = uy[:, 1]
+            _kernels.interpolate_stencil_staggered(st.x.W, st.x.I, st.y.W, st.y.I, u,
+                                                   self.delta.support, out)
             return out
         _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out)
         return out

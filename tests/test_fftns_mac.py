@@ -164,3 +164,52 @@ def test_staggered_interpolation_reads_each_component_on_its_faces():
     U = C.interpolate(u, X)
     np.testing.assert_allclose(U[:, 0], a + b * X[:, 0] + c * X[:, 1], rtol=1e-12)
     np.testing.assert_allclose(U[:, 1], -a + c * X[:, 0] + b * X[:, 1], rtol=1e-12)
+
+
+@pytest.mark.parametrize("delta", ["peskin4", "cosine4", "roma3"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_staggered_kernels_match_the_numpy_reference_and_two_collocated_calls(delta, dtype):
+    """spread_stencil_staggered and interpolate_stencil_staggered (one pass, each component
+    with its own faces' stencils) against the plain-numpy references (1e-12), and bitwise
+    against two calls of the collocated kernels, one per face grid, each component kept from
+    its own -- for markers anywhere, the periodic seams included, and any number of parts."""
+    from ibframe import _kernels as K
+    from ibframe import _kernels_reference as R
+    from ibframe.delta import get_delta
+    grid, C = _staggered_coupling(delta, n=20)
+    kern = get_delta(delta)
+    h = grid.h
+    rng = np.random.default_rng(9)
+    X = rng.uniform(0, grid.nx * h, size=(300, 2))
+    X[:20, 0] = rng.uniform(-0.5, 0.5, 20) * h          # across the x seam
+    X[20:40, 1] = rng.uniform(-0.5, 0.5, 20) * h + grid.ny * h * (rng.random(20) < 0.5)
+    X %= grid.nx * h
+    F = rng.normal(size=X.shape)
+    st = C.stencil(X)
+    ref = np.zeros((2, grid.ny, grid.nx), dtype=dtype)
+    R.spread_staggered_reference(X, F, ref, h, grid.x0, grid.y0, kern)
+    two = np.zeros_like(ref)
+    for c, s in enumerate((st.x, st.y)):
+        one = np.zeros_like(ref)
+        K.spread_stencil(s.W, s.I, F, one, 1 / h ** 2, kern.support, False, 1)
+        two[c] = one[c]
+    for parts in (1, 2, 3):
+        got = np.full_like(ref, np.nan)
+        K.spread_stencil_staggered(st.x.W, st.x.I, st.y.W, st.y.I, F, got, 1 / h ** 2,
+                                   kern.support, False, parts)
+        np.testing.assert_array_equal(got, two)
+    tol = 1e-12 if dtype == np.float64 else 1e-6
+    np.testing.assert_allclose(two, ref, rtol=0, atol=tol * np.abs(ref).max())
+    u = rng.normal(size=(2, grid.ny, grid.nx)).astype(dtype)
+    got = np.empty_like(F)
+    K.interpolate_stencil_staggered(st.x.W, st.x.I, st.y.W, st.y.I, u, kern.support, got)
+    two = np.empty_like(F)
+    tmp = np.empty_like(F)
+    K.interpolate_stencil(st.x.W, st.x.I, u, kern.support, tmp)
+    two[:, 0] = tmp[:, 0]
+    K.interpolate_stencil(st.y.W, st.y.I, u, kern.support, tmp)
+    two[:, 1] = tmp[:, 1]
+    np.testing.assert_array_equal(got, two)
+    ref = np.empty_like(F)
+    R.interpolate_staggered_reference(u, X, h, grid.x0, grid.y0, kern, ref)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())

@@ -457,7 +457,7 @@ def finished_run(tmp_path_factory):
     (["--restart", "{ck}", "--set", "time.duration='1e-5 s'"], "error: --restart '{ck}': the "
      "checkpoint is at t = 2e-05 s, after the end of the run (time.duration = 1e-05 s)"),
     (["--restart", "{ck}", "--set", "fluid.viscosity='2 cP'"], "error: --restart '{ck}': the "
-     "checkpoint is of a different scene (differs in: fluid)"),
+     "checkpoint is of a different scene (differs in: fluid.viscosity)"),
     (["--set", "time.dt=abc"], "error: time.dt = \"abc\": cannot read 'abc' as a time"),
     (["--set", "nosuch"], "error: --set 'nosuch': expected section.key=value"),
     (["--threads", "x"], "error: ibframe run: argument --threads: 'x': must be 0 (automatic)"),
