@@ -154,7 +154,9 @@ def figure(r: dict, path) -> list:
             ("h [um]", "|area drift| [1/s]", "leak (ellipse relaxing)"),
             ("h [um]", "max |u| [m/s]", "spurious velocity (circle at equilibrium)"),
             ("h [um]", "relative L2 error", "Couette start-up, tethered walls"),
-            ("nodes across", "ms per step", f"cost ({r['threads']} thread)")]):
+            ("nodes across", "ms per step",
+             "cost (" + (f"{r['threads']} thread" + ("s" if r['threads'] > 1 else "")
+                         if r['threads'] else "automatic threads") + ")")]):
         a.set_xlabel(xl)
         a.set_ylabel(yl)
         a.set_title(t, fontsize=9)
