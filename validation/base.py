@@ -340,28 +340,38 @@ class RunRows:
         return row
 
 
+def _former_defaults() -> dict:
+    """{(solver, key): the value a scene without the key ran at} over the registered solvers
+    (``FluidSolver.former_defaults``: options whose default changed after they existed)."""
+    from ibframe.registry import available_solvers, get_solver
+    return {(name, k): v for name in available_solvers()
+            for k, v in get_solver(name).former_defaults.items()}
+
+
 #: scene overrides whose effect a kept run's key already holds (:func:`solver_settings`), so
 #: they do not also enter it as an override
-CAPTURED_OVERRIDES = {"fftns.grid"}
+CAPTURED_OVERRIDES = {f"{name}.{k}" for name, k in _former_defaults()}
 
-#: :class:`RunRows` ``added`` for :func:`solver_settings`: rows kept before it ran on the FFT
-#: solver's collocated grid (the default until 2026-12-24)
-SOLVER_SETTINGS_ADDED = {"fftns_grid": "collocated"}
+#: :class:`RunRows` ``added`` for :func:`solver_settings`: rows kept before such an option
+#: existed ran at its former default (the FFT solver: the collocated grid, until 2026-12-24)
+SOLVER_SETTINGS_ADDED = {f"{name}_{k}": v for (name, k), v in _former_defaults().items()}
 
 
 def solver_settings(solver: str) -> dict:
-    """The solver's settings that change a kept run's answer but are not a case option, as the
-    scenes built now get them (``--set`` included): {"fftns_grid": ...} on the FFT solver (its
-    default grid changed on 2026-12-24: rows kept before, which lack the entry, are read back
-    as collocated runs, with ``added`` = :data:`SOLVER_SETTINGS_ADDED`), {} otherwise. For the
-    keys of :class:`RunRows`."""
-    if solver != "fftns":
+    """The solver's options whose default changed (``FluidSolver.former_defaults``) as the scenes
+    built now get them (``--set`` included), keyed ``SOLVER_KEY``: {"fftns_grid": ...} on the
+    FFT solver (rows kept before, which lack the entry, are read back as runs at the former
+    default, with ``added`` = :data:`SOLVER_SETTINGS_ADDED`), {} otherwise. They change a kept
+    run's answer but are not a case option. For the keys of :class:`RunRows`."""
+    keys = [k for (name, k) in _former_defaults() if name == solver]
+    if not keys:
         return {}
     from ibframe.scene import load_scene
-    raw = {"solver": "fftns", "fluid": {"viscosity": "1 cP"},
+    raw = {"solver": solver, "fluid": {"viscosity": "1 cP"},
            "domain": {"length": "8 um", "width": "8 um", "h": "1 um", "y_boundary": "periodic"},
            "time": {"dt": "1e-7 s", "duration": "1e-6 s"}}
-    return {"fftns_grid": load_scene(raw).solver_options.grid}
+    options = load_scene(raw).solver_options
+    return {f"{solver}_{k}": getattr(options, k) for k in keys}
 
 
 def Choice(*values: str):
