@@ -24,6 +24,14 @@ def test_bench_coupled_report_is_consistent(fluid):
     assert set(floor) == {"spread_bare", "interpolate_bare", "clear"}
     assert math.isclose(r["floor_over_fluid_step"],
                         sum(floor.values()) / r["isolated_seconds"]["fluid"], rel_tol=1e-12)
+    assert math.isclose(r["ib_over_floor"], r["ib_seconds"] / sum(floor.values()),
+                        rel_tol=1e-12)
+    full = r["floor_all_seconds"]
+    assert set(full) == set(floor) | {"forces_stream", "stencil_stream"}
+    assert all(full[key] == floor[key] for key in floor) and full["forces_stream"] > 0
+    assert math.isclose(r["ib_over_floor_all"], r["ib_seconds"] / sum(full.values()),
+                        rel_tol=1e-12)
+    assert r["ib_over_floor_all"] < r["ib_over_floor"]
     iso = r["isolated_seconds"]
     assert set(IB_PHASES) <= set(iso)
     assert math.isclose(r["isolated_ib_over_fluid_step"],

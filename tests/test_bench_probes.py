@@ -31,6 +31,15 @@ def test_probes_match_numpy():
         assert np.abs(U[k] - want).max() < 1e-14
     K.probe_clear(out)
     assert not out.any()
+    X = rng.standard_normal((n, 2))
+    A = rng.standard_normal((3, n))
+    B = np.full((2, n), np.nan)
+    K.probe_stream(X, A, B)
+    want = X.sum(axis=1) + A.sum(axis=0)
+    assert np.abs(B - want).max() < 1e-13
+    B = np.full((10, n), np.nan)
+    K.probe_stream(X, A[:0], B)
+    assert np.abs(B - X.sum(axis=1)).max() < 1e-14
 
 
 def test_kernels_that_inline_the_vector_intrinsics_name_their_source():

@@ -1,9 +1,11 @@
-"""Memory-traffic probes of the IB spread and interpolation (``ibframe bench coupled``).
+"""Memory-traffic probes of the IB step (``ibframe bench coupled``).
 
 The same 4-wide vector row updates and gathers as :func:`ibframe._kernels.spread_stencil` and
 :func:`ibframe._kernels.interpolate_stencil`, at the same stencils, but without weights, stencil
 or race protection: the floor under the two operators that no change of weights or partition can
-go below (``floor_seconds`` of the benchmark). For timing, not for simulation.
+go below (``floor_seconds`` of the benchmark); and a streaming probe of the per-marker arrays
+that the forces and the stencils must read and write (``floor_all_seconds``). For timing, not
+for simulation.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from numba import njit, prange
 from ibframe._kernels import zero_rows
 from ibframe._vec4 import axpy4x4, dot4x4
 
-__all__ = ["probe_scatter4", "probe_gather4", "probe_clear", "fast_offsets"]
+__all__ = ["probe_scatter4", "probe_gather4", "probe_clear", "probe_stream", "fast_offsets"]
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -63,6 +65,23 @@ def probe_clear(out):
     """out[...] = 0 in parallel over rows (the clearing the spread fuses into its row parts)."""
     for j in prange(out.shape[1]):
         zero_rows(out, j, j + 1)
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def probe_stream(X, A, B):
+    """Floor probe of a pass over the markers that reads X (N, 2) and the per-marker rows A
+    (m, N) and writes the rows B (r, N): ``B[b, k] = X[k, 0] + X[k, 1] + sum_a A[a, k]`` (the
+    membrane forces read X and three per-marker constants and write F; the stencils read X and
+    write 2 support weights and 2 first indices). Parallel over markers, in order."""
+    n = X.shape[0]
+    m = A.shape[0]
+    r = B.shape[0]
+    for k in prange(n):
+        s = X[k, 0] + X[k, 1]
+        for a in range(m):
+            s += A[a, k]
+        for b in range(r):
+            B[b, k] = s
 
 
 def fast_offsets(I: np.ndarray, support: int, nx: int, ny: int) -> np.ndarray:

@@ -16,7 +16,11 @@ scheme. Reported (seconds):
   stencils, weights held at 1/4 (no weights loaded, no stencil, no forces, no race protection;
   :func:`validation.bench._kernels.probe_scatter4`), and the clearing of the force grid: what no
   spreading / interpolation with this grid layout can undercut. ``floor_over_fluid_step`` compares
-  it with the isolated fluid step.
+  it with the isolated fluid step. ``ib_over_floor``: the in-step IB work over that floor.
+* ``floor_all_seconds``: that floor plus the bare traffic of the per-marker arrays of the forces
+  (read X and three constants, write F) and of the stencils (read X, write the weights and first
+  indices) (:func:`validation.bench._kernels.probe_stream`): the memory floor of every IB phase
+  (``ib_over_floor_all``); what it leaves of the forces and stencils is arithmetic.
 """
 from __future__ import annotations
 
@@ -180,6 +184,12 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             lambda: _kernels.probe_scatter4(P, F, buf, nthreads), k)
         floor["interpolate_bare"] += _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k)
     floor["clear"] = _median_time(lambda: _kernels.probe_clear(buf), k)
+    n, support = st.n_markers, C.delta.support
+    A, Fs = np.zeros((3, n)), np.empty((2, n))
+    Ws = np.empty((2 * support + 2, n))
+    stream = {"forces_stream": _median_time(lambda: _kernels.probe_stream(X, A, Fs), k),
+              "stencil_stream": len(faces) * _median_time(
+                  lambda: _kernels.probe_stream(X, A[:0], Ws), k)}
     record.stop()
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "precision": str(f.dtype),
@@ -197,6 +207,9 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             "isolated_ib_over_fluid_step": sum(iso[p] for p in IB_PHASES) / iso["fluid"],
             "floor_seconds": floor,
             "floor_over_fluid_step": sum(floor.values()) / iso["fluid"],
+            "ib_over_floor": ib / sum(floor.values()),
+            "floor_all_seconds": {**floor, **stream},
+            "ib_over_floor_all": ib / (sum(floor.values()) + sum(stream.values())),
             "warnings": sim.warnings, **record.fields()}
 
 
