@@ -33,12 +33,12 @@ def test_probes_match_numpy():
     assert not out.any()
     X = rng.standard_normal((n, 2))
     A = rng.standard_normal((3, n))
-    B = np.full((2, n), np.nan)
-    K.probe_stream(X, A, B)
+    Fs = np.full((n, 2), np.nan)
+    K.probe_stream_forces(X, A[0], A[1], A[2], Fs)
     want = X.sum(axis=1) + A.sum(axis=0)
-    assert np.abs(B - want).max() < 1e-13
+    assert np.abs(Fs - want[:, None]).max() < 1e-13
     B = np.full((10, n), np.nan)
-    K.probe_stream(X, A[:0], B)
+    K.probe_stream_stencil(X, B)
     assert np.abs(B - X.sum(axis=1)).max() < 1e-14
 
 

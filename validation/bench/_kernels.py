@@ -16,7 +16,8 @@ from numba import njit, prange
 from ibframe._kernels import zero_rows
 from ibframe._vec4 import axpy4x4, dot4x4
 
-__all__ = ["probe_scatter4", "probe_gather4", "probe_clear", "probe_stream", "fast_offsets"]
+__all__ = ["probe_scatter4", "probe_gather4", "probe_clear", "probe_stream_forces",
+           "probe_stream_stencil", "fast_offsets"]
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -68,18 +69,24 @@ def probe_clear(out):
 
 
 @njit(parallel=True, cache=True, fastmath=False)
-def probe_stream(X, A, B):
-    """Floor probe of a pass over the markers that reads X (N, 2) and the per-marker rows A
-    (m, N) and writes the rows B (r, N): ``B[b, k] = X[k, 0] + X[k, 1] + sum_a A[a, k]`` (the
-    membrane forces read X and three per-marker constants and write F; the stencils read X and
-    write 2 support weights and 2 first indices). Parallel over markers, in order."""
-    n = X.shape[0]
-    m = A.shape[0]
+def probe_stream_forces(X, a0, a1, a2, F):
+    """Floor probe of the membrane forces' traffic: read X (N, 2) and three per-marker
+    constants (the forces read 1 / L0^2, theta0 and ell), write F (N, 2):
+    ``F[k, :] = X[k, 0] + X[k, 1] + a0[k] + a1[k] + a2[k]``. Parallel over markers, in order."""
+    for k in prange(X.shape[0]):
+        s = X[k, 0] + X[k, 1] + a0[k] + a1[k] + a2[k]
+        F[k, 0] = s
+        F[k, 1] = s
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def probe_stream_stencil(X, B):
+    """Floor probe of the stencils' traffic: read X (N, 2), write the rows B (r, N) (the
+    stencil writes 2 support weights and 2 first indices per marker): ``B[b, k] = X[k, 0] +
+    X[k, 1]``. Parallel over markers, in order."""
     r = B.shape[0]
-    for k in prange(n):
+    for k in prange(X.shape[0]):
         s = X[k, 0] + X[k, 1]
-        for a in range(m):
-            s += A[a, k]
         for b in range(r):
             B[b, k] = s
 

@@ -19,8 +19,9 @@ scheme. Reported (seconds):
   it with the isolated fluid step. ``ib_over_floor``: the in-step IB work over that floor.
 * ``floor_all_seconds``: that floor plus the bare traffic of the per-marker arrays of the forces
   (read X and three constants, write F) and of the stencils (read X, write the weights and first
-  indices) (:func:`validation.bench._kernels.probe_stream`): the memory floor of every IB phase
-  (``ib_over_floor_all``); what it leaves of the forces and stencils is arithmetic.
+  indices) (:func:`validation.bench._kernels.probe_stream_forces`, ``probe_stream_stencil``):
+  the memory floor of every IB phase (``ib_over_floor_all``); what it leaves of the forces and
+  stencils is arithmetic.
 """
 from __future__ import annotations
 
@@ -185,11 +186,12 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
         floor["interpolate_bare"] += _median_time(lambda: _kernels.probe_gather4(P, u, Ub), k)
     floor["clear"] = _median_time(lambda: _kernels.probe_clear(buf), k)
     n, support = st.n_markers, C.delta.support
-    A, Fs = np.zeros((3, n)), np.empty((2, n))
+    A, Fs = np.zeros((3, n)), np.empty((n, 2))
     Ws = np.empty((2 * support + 2, n))
-    stream = {"forces_stream": _median_time(lambda: _kernels.probe_stream(X, A, Fs), k),
+    stream = {"forces_stream": _median_time(
+                  lambda: _kernels.probe_stream_forces(X, A[0], A[1], A[2], Fs), k),
               "stencil_stream": len(faces) * _median_time(
-                  lambda: _kernels.probe_stream(X, A[:0], Ws), k)}
+                  lambda: _kernels.probe_stream_stencil(X, Ws), k)}
     record.stop()
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "precision": str(f.dtype),
