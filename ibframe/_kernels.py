@@ -395,15 +395,11 @@ def _gather_general(k, W, I, u, support, nx, ny, out):
 
 
 @njit(parallel=True, cache=True, fastmath=False)
-def interpolate_stencil(W, I, u, support, out, X=None, dt=0.0, Lx=0.0, Xo=None):
+def interpolate_stencil(W, I, u, support, out):
     """Gather ``out[k, c] = sum u[c, j, i] W[support + b, k] W[a, k]`` over k's stencil
     (Crowl & Fogelson 2010, eq. 9). u : (2, ny, nx) C-contiguous float64 or float32 [m/s];
     out : (N, 2) float64, overwritten (0 for markers the stencil rejected). Parallel over
-    markers, accumulation in float64.
-
-    Given ``Xo`` (with X, dt [s], Lx [m]), also the marker move of the same step in the same
-    pass: ``Xo = X + dt out`` with x wrapped into [0, Lx) (section 2.3; bitwise
-    :func:`advance_markers`; Xo may be X). Without it the move's branch is compiled out."""
+    markers, accumulation in float64."""
     n = out.shape[0]
     ny = u.shape[1]
     nx = u.shape[2]
@@ -424,9 +420,6 @@ def interpolate_stencil(W, I, u, support, out, X=None, dt=0.0, Lx=0.0, Xo=None):
             out[k, 1] = dot4x4(u, p + ny * nx, nx, w0, w1, w2, w3, v0, v1, v2, v3)
         else:
             _gather_general(k, W, I, u, support, nx, ny, out)
-        if Xo is not None:
-            Xo[k, 1] = X[k, 1] + dt * out[k, 1]
-            Xo[k, 0] = _moved_x(X[k, 0], dt, out[k, 0], Lx)
 
 
 # ---------------------------------------------------------------------------
@@ -526,12 +519,10 @@ def _gather_one(k, W, I, u, c, support, nx, ny):
 
 
 @njit(parallel=True, cache=True, fastmath=False)
-def interpolate_stencil_staggered(Wx, Ix, Wy, Iy, u, support, out, X=None, dt=0.0, Lx=0.0,
-                                  Xo=None):
+def interpolate_stencil_staggered(Wx, Ix, Wy, Iy, u, support, out):
     """Gather on a staggered grid (Crowl & Fogelson 2010, eq. 9, per component): ``out[k, 0]``
     from u[0] with the x-faces' stencils, ``out[k, 1]`` from u[1] with the y-faces'; otherwise
-    (the optional move into ``Xo`` included) as :func:`interpolate_stencil`, whose
-    per-component result it equals bitwise."""
+    as :func:`interpolate_stencil`, whose per-component result it equals bitwise."""
     n = out.shape[0]
     ny = u.shape[1]
     nx = u.shape[2]
@@ -557,9 +548,6 @@ def interpolate_stencil_staggered(Wx, Ix, Wy, Iy, u, support, out, X=None, dt=0.
                                Wy[3, k], Wy[4, k], Wy[5, k], Wy[6, k], Wy[7, k])
         else:
             out[k, 1] = _gather_one(k, Wy, Iy, u, 1, support, nx, ny)
-        if Xo is not None:
-            Xo[k, 1] = X[k, 1] + dt * out[k, 1]
-            Xo[k, 0] = _moved_x(X[k, 0], dt, out[k, 0], Lx)
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -575,24 +563,11 @@ def advance_markers(X, U, dt, Lx, out):
     for i in prange(Xf.shape[0]):
         of[i] = Xf[i] + dt * Uf[i]
     for k in prange(out.shape[0]):
-        out[k, 0] = _wrapped(out[k, 0], Lx)
-
-
-@njit(inline="always", cache=True, fastmath=False)
-def _wrapped(x, Lx):
-    """x wrapped into [0, Lx): r = x - Lx floor(x / Lx), exact for x in [0, Lx) (returned
-    as it is), nudged back into the interval where the rounding of r leaves it."""
-    if x >= Lx or x < 0.0:
-        r = x - Lx * math.floor(x / Lx)
-        if r >= Lx:
-            r -= Lx
-        if r < 0.0:
-            r += Lx
-        return r
-    return x
-
-
-@njit(inline="always", cache=True, fastmath=False)
-def _moved_x(x, dt, ux, Lx):
-    """x + dt ux wrapped into [0, Lx) (the x of :func:`advance_markers`, bitwise)."""
-    return _wrapped(x + dt * ux, Lx)
+        x = out[k, 0]
+        if x >= Lx or x < 0.0:
+            r = x - Lx * math.floor(x / Lx)
+            if r >= Lx:
+                r -= Lx
+            if r < 0.0:
+                r += Lx
+            out[k, 0] = r

@@ -161,35 +161,15 @@ class IBCoupling:
         X : (N, 2) marker positions [m]; stencil : their stencils (:meth:`stencil`), computed
         and checked here if omitted. Returns (N, 2) [m/s].
         """
-        return self._gather(u, X, out, stencil, None, 0.0)
-
-    def interpolate_and_advance(self, u: np.ndarray, X: np.ndarray, dt: float,
-                                stencil: "Stencil | None" = None,
-                                out: "np.ndarray | None" = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`interpolate` and then :meth:`advance` (X + dt U, x wrapped), in one pass over
-        the markers (the explicit step of Crowl & Fogelson 2010, section 2.3, eq. 9 and the
-        move): returns (U (N, 2) [m/s], the moved markers (N, 2) [m]), bitwise the two calls.
-        ``out`` as in :meth:`advance` (X itself moves the markers in place)."""
-        X = np.ascontiguousarray(X, dtype=np.float64)
-        if out is None:
-            out = np.empty_like(X)
-        elif not (out.flags.c_contiguous and out.flags.writeable and out.dtype == np.float64
-                  and out.shape == X.shape):
-            raise ValueError(f"out must be a writeable C-contiguous float64 array of shape "
-                             f"{X.shape}")
-        return self._gather(u, X, None, stencil, out, float(dt)), out
-
-    def _gather(self, u, X, out, stencil, Xo, dt):
         st = self.stencil(X) if stencil is None else stencil
         u = np.ascontiguousarray(u)
         if u.shape != (2,) + self.grid.shape:
             raise ValueError(f"u must have shape {(2,) + self.grid.shape}, got {u.shape}")
         if out is None:
             out = np.empty((st.n, 2), dtype=np.float64)
-        move = () if Xo is None else (X, dt, self.grid.period_x, Xo)
         if self.staggered:    # U_x from the x-faces' stencils, U_y from the y-faces'
             _kernels.interpolate_stencil_staggered(st.x.W, st.x.I, st.y.W, st.y.I, u,
-                                                   self.delta.support, out, *move)
+                                                   self.delta.support, out)
             return out
-        _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out, *move)
+        _kernels.interpolate_stencil(st.W, st.I, u, self.delta.support, out)
         return out

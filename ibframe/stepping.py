@@ -50,8 +50,7 @@ class ExplicitScheme:
                                             LBM the Guo-corrected v = u + F dt / (2 rho))
     5. X^{n+1} = X^n + dt U                (x wrapped into the periodic box)
 
-    Steps 2 and 4 act at the same positions, so the delta stencils are computed once; steps 4
-    and 5 are one pass over the markers (:meth:`IBCoupling.interpolate_and_advance`).
+    Steps 2 and 4 act at the same positions, so the delta stencils are computed once.
 
     Without structures it is just the fluid step.
     """
@@ -76,11 +75,10 @@ class ExplicitScheme:
         tick("spread")
         solver.step(f, want_velocity=True)
         tick("fluid")
-        # the interpolation and the move in one pass over the markers
-        U, structures.X = coupling.interpolate_and_advance(solver.velocity(), X, solver.dt,
-                                                           stencil=st, out=_own(X))
+        U = coupling.interpolate(solver.velocity(), X, stencil=st)
         tick("interpolate")
         structures.U = U
+        structures.X = coupling.advance(X, U, solver.dt, out=_own(X))
         tick("advance")
 
 

@@ -465,31 +465,3 @@ def test_advance_markers_matches_numpy():
     exp[:, 0] = np.mod(exp[:, 0], Lx)
     np.testing.assert_allclose(out, exp, rtol=0, atol=1e-15)
     assert np.all((out[:, 0] >= 0) & (out[:, 0] < Lx))
-
-
-@pytest.mark.parametrize("staggered", [False, True], ids=["collocated", "staggered"])
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_interpolate_and_advance_is_bitwise_the_two_calls(kernel, staggered, dtype):
-    """The explicit step's fused gather-and-move (one pass) equals ``interpolate`` then
-    ``advance`` bit for bit, in place or into another array, markers crossing the period and
-    rejected ones (U = 0) included."""
-    nx, ny = 23, 19
-    grid = IBGrid(nx=nx, ny=ny, h=H, x0=X0, y0=Y0, periodic_y=True)
-    C = IBCoupling(grid, kernel, staggered=staggered)
-    rng = np.random.default_rng(17_000 + seed(kernel))
-    X = _markers(rng, kernel, 300, ny, nx, True)
-    X[:, 0] = np.mod(X[:, 0], grid.period_x)                    # in [0, Lx): a run's markers
-    u = rng.normal(size=(2, ny, nx)).astype(dtype)
-    st = C.stencil(X)
-    dt = 0.7 * H
-    U_ref = C.interpolate(u, X, stencil=st)
-    X_ref = C.advance(X, U_ref, dt)
-    # some markers crossed the period (the wrap is exercised)
-    assert np.any(np.abs(X + dt * U_ref - X_ref)[:, 0] > 0.5 * grid.period_x)
-    U, Xn = C.interpolate_and_advance(u, X, dt, stencil=st)
-    assert np.array_equal(U, U_ref) and np.array_equal(Xn, X_ref)
-    Y = X.copy()
-    U2, Y2 = C.interpolate_and_advance(u, Y, dt, stencil=st, out=Y)
-    assert Y2 is Y and np.array_equal(Y, X_ref) and np.array_equal(U2, U_ref)
-    with pytest.raises(ValueError, match="out must be a writeable C-contiguous float64"):
-        C.interpolate_and_advance(u, X, dt, stencil=st, out=np.empty((3, 2)))

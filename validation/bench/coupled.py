@@ -7,8 +7,7 @@ scheme. Reported (seconds):
 * ``seconds_per_step`` and ``split_seconds``: real steps, each phase timed where it runs in the
   step (so with the caches the previous phase left: the LBM step evicts the IB arrays): delta
   stencils (computed once per step, shared by spreading and interpolation), membrane forces,
-  spreading, the fluid step with the IB force, interpolation and the marker move (one pass:
-  ``advance`` is what is left after it, the bookkeeping). The median over
+  spreading, the fluid step with the IB force, interpolation, the marker move. The median over
   blocks of steps (the machine is noisy).
 * ``isolated_seconds``: each part alone, repeated on the same state (warm caches), the same
   statistic (median over blocks).
@@ -165,10 +164,10 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
     f = f.copy()
     iso["fluid"] = _median_time(lambda: S.step(f, want_velocity=True), k)
     u = S.velocity()
-    Xs = X.copy()     # the step's interpolation moves the markers in the same pass
-    iso["interpolate"] = _median_time(
-        lambda: C.interpolate_and_advance(u, X, S.dt, stencil=sten, out=Xs), k)
-    iso["advance"] = 0.0
+    iso["interpolate"] = _median_time(lambda: C.interpolate(u, X, stencil=sten), k)
+    U = C.interpolate(u, X, stencil=sten)
+    Xs = X.copy()
+    iso["advance"] = _median_time(lambda: C.advance(Xs, U, S.dt, out=Xs), k)
     iso["fluid_without_ib"] = _median_time(lambda: S.step(None, want_velocity=False), k)
 
     # the floor: bare memory traffic at the same stencils
