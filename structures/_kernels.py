@@ -128,6 +128,15 @@ def _vertices(ax, ay, bx, by, ta, tb, ia, ib, mp, mk, mq, fx, fy, n):
                                      mp[j], mk[j], mq[j])
 
 
+@nb.njit(**_JIT)
+def _interleave(fx, fy, flat, n):
+    """flat[2 j] = fx[j], flat[2 j + 1] = fy[j], j < n (the forces into a cell's rows of the
+    (N, 2) output; as a function over slices the stores vectorise)."""
+    for j in range(n):
+        flat[2 * j] = fx[j]
+        flat[2 * j + 1] = fy[j]
+
+
 @nb.njit(parallel=True, **_JIT)
 def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, work):
     """out[k] = -dE/dX_k (N/m per depth) for all markers (energy: module docstring).
@@ -136,7 +145,7 @@ def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, wor
     offsets[c] .. offsets[c+1]-1 in order (so nxt[k] = k + 1 and prv[k] = k - 1 within a ring);
     per marker iL02 = 1 / L0^2 [1/m^2] and theta0, ell, law, c1, c2, EB as in the module
     docstring (law, c1, c2, EB are read at a cell's first marker: constant per cell); Lx [m]
-    the period in x; out : (N, 2) [N/m], overwritten; work : (7, N) scratch.
+    the period in x; out : (N, 2) [N/m], C-contiguous, overwritten; work : (7, N) scratch.
 
     Parallel over cells, three passes per cell (no races: a cell writes only its own entries):
     (1) per edge k -> k+1 its vector b_k, 1/|b_k|^2 and T_k/|b_k|; (2) per vertex the bending
@@ -147,6 +156,7 @@ def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, wor
     vectorised loop (``_edges``, ``_moments``, ``_vertices``); the ring's wrap-around is done apart.
     """
     iLx = 1.0 / Lx
+    flat = out.reshape(-1)          # (2 N,): x, y of each marker in turn
     for c in nb.prange(offsets.shape[0] - 1):
         s = offsets[c]
         e = offsets[c + 1]
@@ -177,9 +187,7 @@ def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, wor
                   il2[1:j], m[:j - 1], m[1:j], m[2:], fx[1:j], fy[1:j], j - 1)
         fx[j], fy[j] = _vertex_force(bx[j - 1], by[j - 1], bx[j], by[j], tn[j - 1], tn[j],
                                      il2[j - 1], il2[j], m[j - 1], m[j], m[0])
-        for k in range(n):
-            out[s + k, 0] = fx[k]
-            out[s + k, 1] = fy[k]
+        _interleave(fx, fy, flat[2 * s:2 * e], n)
 
 
 @nb.njit(parallel=True, **_JIT)
