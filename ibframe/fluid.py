@@ -73,6 +73,9 @@ class FluidSolver(abc.ABC):
     #: options of the solver's table whose default changed after they existed: a saved scene
     #: (a checkpoint's) without the key ran at this value, not at today's default
     former_defaults: "dict[str, object]" = {}
+    #: options of the solver's table that only stop a run (blow-up guards): a run that passes
+    #: them is the same whatever their values, so a restart may change them
+    guard_keys: "tuple[str, ...]" = ()
     ib_grid: IBGrid
     dt: float
     t: float = 0.0

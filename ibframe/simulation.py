@@ -31,7 +31,7 @@ import numpy as np
 from .errors import IbframeError, SceneError, SimulationError
 from .model import Model
 from .registry import available_solvers
-from .scene import Scene, scene_from_dict, scene_to_json
+from .scene import IB_GUARD_KEYS, Scene, scene_from_dict, scene_to_json
 from .structure import StructureSet
 
 
@@ -619,15 +619,17 @@ def _differences(mine: dict, theirs: dict) -> list[str]:
 
 def _scene_core(scene_json: str) -> dict:
     """What of a saved scene (JSON) a restart must keep: all but its output, machine and
-    checkpoint tables, its duration (a longer one extends the run) and the tables of solvers it
-    does not use; defaults filled in for keys added since it was written (the solver's
-    ``former_defaults`` for keys whose default changed since)."""
+    checkpoint tables, its duration (a longer one extends the run), its blow-up guards (the
+    [ib] table's ``IB_GUARD_KEYS`` and the solver's ``guard_keys``: they stop a run, never change
+    it) and the tables of solvers it does not use; defaults filled in for keys added since it
+    was written (the solver's ``former_defaults`` for keys whose default changed since)."""
     d = json.loads(scene_json)
     from .registry import get_solver
     try:
-        former = get_solver(d.get("solver")).former_defaults
+        cls = get_solver(d.get("solver"))
+        former, guards = cls.former_defaults, cls.guard_keys
     except Exception:        # noqa: BLE001 (an unknown solver: the comparison says so)
-        former = {}
+        former, guards = {}, ()
     table = d.get(d.get("solver"))
     if isinstance(table, dict):
         for k, v in former.items():
@@ -639,6 +641,10 @@ def _scene_core(scene_json: str) -> dict:
     for k in ("output", "machine", "checkpoint"):
         d.pop(k, None)
     d.get("time", {}).pop("duration", None)
+    for section, keys in (("ib", IB_GUARD_KEYS), (d.get("solver"), guards)):
+        if isinstance(d.get(section), dict):
+            for k in keys:
+                d[section].pop(k, None)
     for name in available_solvers():
         if name != d.get("solver"):
             d.pop(name, None)

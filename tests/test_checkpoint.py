@@ -263,3 +263,29 @@ def test_an_fft_checkpoint_of_the_other_grid_is_refused_with_the_key(tmp_path):
     sim = ibframe.build(scene("fftns", cells=False, fftns={"grid": "collocated"}))
     sim.run(progress=False, directory=b, restart=ck)
     assert sim.solver.step_count == 150
+
+
+@pytest.mark.parametrize("solver", available_solvers())
+def test_a_restart_may_loosen_the_blow_up_guards_and_stays_bit_for_bit(solver, tmp_path):
+    """The guards (ib.max_stretch, ib.max_area_change, ib.guard_interval and the solver's
+    ``guard_keys``, for the LBM lbm.max_density_deviation and lbm.max_mach) stop a run and never
+    change it: a restart with other values is accepted and its frames are the uninterrupted
+    run's, bit for bit; a physical key is still refused, named."""
+    from ibframe.registry import get_solver
+    a, b = tmp_path / "a", tmp_path / "b"
+    ibframe.build(scene(solver)).run(progress=False, directory=a)
+    ibframe.build(scene(solver)).run(duration=1.2e-6, progress=False, directory=b)
+    ck = sorted(b.glob("ck_step*.ckpt.h5"))[-1]
+    own = {"max_density_deviation": 0.5, "max_mach": 0.3} if solver == "lbm" else {}
+    assert set(own) == set(get_solver(solver).guard_keys)
+    loose = scene(solver, ib={"max_stretch": 10.0, "max_area_change": 0.9, "guard_interval": 7},
+                  **({solver: own} if own else {}))
+    ibframe.build(loose).run(progress=False, directory=b, restart=ck)
+    fa, fb = frames(a / "ck.h5"), frames(b / "ck.h5")
+    assert set(fa) == set(fb)
+    for k in fa:
+        np.testing.assert_array_equal(fa[k], fb[k], err_msg=k)
+    other = scene(solver, ib={"max_stretch": 10.0}, fluid={"viscosity": "1.3 cP"})
+    with pytest.raises(ibframe.SceneError,
+                       match=r"different scene \(differs in: fluid.viscosity\)"):
+        ibframe.build(other).run(progress=False, directory=tmp_path / "c", restart=ck)

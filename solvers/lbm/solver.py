@@ -149,6 +149,7 @@ class LBMSolver(FluidSolver):
                    "walls with ghost rows (Crowl & Fogelson 2010, section 2.1)")
     options = LBMOptions
     option_noun = "an LBM option"
+    guard_keys = ("max_density_deviation", "max_mach")
 
     def __init__(self, config: LBMConfig):
         config.check()
