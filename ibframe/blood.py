@@ -238,6 +238,8 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
     "cfl_centres_top" (frames,) [m], "platelet_y" (frames, n_platelets) [m] (polygon
     centroids), "wall_shear_rate_bottom", "wall_shear_rate_top" (frames,) [1/s]
     (:func:`wall_shear_rates` of the x-averaged velocity; NaN without velocity frames),
+    "wall_gap_bottom", "wall_gap_top" (frames,) [m] (the closest approach of any cell's
+    membrane to each wall: what the grid must resolve there),
     "mean_velocity" (frames,) [m/s] (the x-velocity averaged over the channel's nodes: the flow
     rate per width; NaN without velocity frames), "width_m", "length_m"}. Raises ValueError for
     a run without cells or walls."""
@@ -270,6 +272,11 @@ def blood_series(path, slab: float = 1e-6, centre_slab: float = RBC_DIAMETER) ->
     out = {k: np.full(len(X), np.nan) for k in ("cfl_membrane_bottom", "cfl_membrane_top",
                                                  "cfl_centres_bottom", "cfl_centres_top")}
     out["platelet_y"] = np.full((len(X), int(plt_.sum())), np.nan)
+    n_cell_markers = int(offsets[-1])
+    out["wall_gap_bottom"] = X[:, :n_cell_markers, 1].min(axis=1) if n_cell_markers else \
+        np.full(len(X), np.nan)
+    out["wall_gap_top"] = W - X[:, :n_cell_markers, 1].max(axis=1) if n_cell_markers else \
+        np.full(len(X), np.nan)
     for n, Xn in enumerate(X):
         c = cell_free_layer(Xn, offsets, rbc, 0.0, W, L, slab, centre_slab)
         for d in ("membrane", "centres"):

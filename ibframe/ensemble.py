@@ -293,6 +293,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     dict per run: "index", "seed", and every frame's "t" [s], "cfl_membrane_bottom/top",
     "cfl_centres_bottom/top" [m], "platelet_y" (frames, platelets) [m], "wall_shear_rate_bottom/
     top" [1/s], "mean_velocity" [m/s]; arrays, kept out of the JSON by :func:`write_aggregate`),
+    "wall_gap_min_um" (per run [bottom, top] and over all: the closest approach of a membrane
+    to a wall in the window, :func:`ibframe.blood.blood_series`; "h_m" the grid spacing),
     "mean_velocity_m_s" / "mean_velocity_start_m_s" ({"mean", "sem", "values"} over runs: the
     channel-averaged x-velocity over the window and in the first frame; a suspension that jams
     shows here) and "width_m"} or, with no finished run, the same keys
@@ -310,7 +312,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
             k: s[k] for k in ("t", "cfl_membrane_bottom", "cfl_membrane_top",
                               "cfl_centres_bottom", "cfl_centres_top", "platelet_y",
                               "wall_shear_rate_bottom", "wall_shear_rate_top",
-                              "mean_velocity")}})
+                              "mean_velocity", "wall_gap_bottom", "wall_gap_top")}})
         W = s["width_m"]
         use = (s["t"] >= t_from - 1e-12) & (s["t"] <= t_end * (1 + 1e-9) + 1e-15)
         frames_used += int(use.sum())
@@ -332,6 +334,9 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
                                       if use.any() and np.isfinite(
                                           s[f"wall_shear_rate_{w}"][use]).any() else None
                                       for w in ("bottom", "top")]
+        row["wall_gap_min_um"] = [float(np.nanmin(s[f"wall_gap_{w}"][use]) * 1e6)
+                                  if use.any() and np.isfinite(s[f"wall_gap_{w}"][use]).any()
+                                  else None for w in ("bottom", "top")]
         v = s["mean_velocity"]
         row["mean_velocity_m_s"] = [float(np.nanmean(v[use])) if use.any() and
                                     np.isfinite(v[use]).any() else None]
@@ -358,6 +363,9 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
                                                  n_boot=n_boot, seed=seed)
         out["enrichment_start"] = near_wall_enrichment(starts, 0.0, W, ENRICHMENT_WITHIN,
                                                        r_p, n_boot=n_boot, seed=seed)
+    gaps = [v for r in rows for v in r["wall_gap_min_um"] if v is not None]
+    out["wall_gap_min_um"] = min(gaps) if gaps else None
+    out["h_m"] = float(scene.domain.h)
     for key in ("cfl_membrane_um", "cfl_centres_um", "cfl_membrane_start_um",
                 "cfl_centres_start_um", "wall_shear_rate_1_s", "mean_velocity_m_s",
                 "mean_velocity_start_m_s"):
@@ -516,6 +524,12 @@ def summary_lines(result: dict) -> list:
         start = f"; {c0['mean'] * 1e3:.3g} mm/s in the first frame" if c0 is not None else ""
         lines.append(f"ibframe: mean velocity (the flow rate per width): {c['mean'] * 1e3:.3g}"
                      f"{sem} mm/s{start}")
+    g = result.get("wall_gap_min_um")
+    if g is not None:
+        h = result.get("h_m")
+        of_h = f" = {g * 1e-6 / h:.2g} h" if h else ""
+        lines.append(f"ibframe: closest approach of a membrane to a wall: {g:.3g} um{of_h} "
+                     "(over the window and the runs)")
     for f in result["failed"]:
         lines.append(f"ibframe: run {f['index']} (seed {f['seed']}) failed: {f['error']}")
     return lines

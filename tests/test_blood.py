@@ -202,6 +202,9 @@ def test_blood_series_reads_a_run_output(tmp_path):
                                                    rel=1e-12)
     # slabs that hold the cell's lowest arc: the mean is at or above the lowest point
     assert low0 <= s["cfl_membrane_bottom"][0] < low0 + 1e-6
+    # the closest approach of any membrane (the red cell's below, the platelet's above)
+    assert s["wall_gap_bottom"][0] == low0 and s["wall_gap_bottom"][-1] == X[:, 1].min()
+    assert s["wall_gap_top"][-1] == pytest.approx(20e-6 - X[:, 1].max(), rel=1e-12)
 
 
 def test_wall_shear_rates_are_exact_for_poiseuille_plus_couette():

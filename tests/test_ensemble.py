@@ -103,6 +103,16 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
             np.testing.assert_array_equal(g["cfl_membrane_top"][...], s["cfl_membrane_top"])
             np.testing.assert_array_equal(g["mean_velocity"][...], s["mean_velocity"])
             np.testing.assert_array_equal(g["wall_shear_rate_top"][...], s["wall_shear_rate_top"])
+            np.testing.assert_array_equal(g["wall_gap_bottom"][...], s["wall_gap_bottom"])
+    # the closest approach of a membrane to a wall: the smallest over the window and the runs
+    gaps = []
+    for i in range(3):
+        s = blood_series(out / f"run_{i:03d}" / "tiny_blood.h5")
+        use = s["t"] >= 2e-6 - 1e-12
+        gaps += [s["wall_gap_bottom"][use].min(), s["wall_gap_top"][use].min()]
+    assert r["wall_gap_min_um"] == pytest.approx(min(gaps) * 1e6, rel=1e-12)
+    assert 0 < r["wall_gap_min_um"] < 10 and r["h_m"] > 0
+    assert any("closest approach of a membrane to a wall" in x for x in en.summary_lines(r))
     # the channel-mean velocity: the mean over runs of each run's window mean, and the start
     v = [blood_series(out / f"run_{i:03d}" / "tiny_blood.h5")["mean_velocity"] for i in range(3)]
     assert np.isfinite(v[0]).all()
