@@ -199,11 +199,11 @@ class Time:
     """Simulated time of a run, e.g. '5 ms'."""
 
 
-#: the ``[ib]`` keys used only by ib.scheme = 'implicit' (refused with another scheme)
 #: keys of the [ib] table that only stop a run (the blow-up guards and how often they look): a
 #: restart may change them (:func:`ibframe.simulation._scene_core`)
 IB_GUARD_KEYS = ("max_stretch", "max_area_change", "guard_interval")
 
+#: the ``[ib]`` keys used only by ib.scheme = 'implicit' (refused with another scheme)
 IMPLICIT_ONLY_KEYS = ("krylov_tolerance", "krylov_max_iterations", "preconditioner",
                       "preconditioner_refresh")
 
