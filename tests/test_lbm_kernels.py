@@ -271,3 +271,43 @@ def test_guard_stats_match_numpy(dtype):
     assert bad == int((~ok).sum()) == 3
     assert dev == pytest.approx(np.max(np.abs(rho[ok].astype(float) - 1)), rel=tol)
     assert u2 == pytest.approx(np.max((v[0] ** 2 + v[1] ** 2)[ok]), rel=tol)
+
+
+_FRESH_OR_CACHED = """
+import sys, warnings
+import numpy as np
+sys.path.insert(0, {root!r})
+warnings.simplefilter("ignore")
+from ibframe.scene import load_scene
+from ibframe.simulation import build
+sim = build(load_scene({{
+    "name": "det", "solver": "lbm", "domain": {{"length": "12 um", "width": "10 um", "h": "0.5 um"}},
+    "fluid": {{"viscosity": "1.2 cP"}},
+    "flow": {{"drive": "wall_shear_rate", "wall_shear_rate": "1100 1/s"}},
+    "time": {{"dt": "1e-7 s", "duration": "1e-6 s"}}, "machine": {{"threads": 1}},
+    "lbm": {{"collision": "trt"}},
+    "cells": [{{"kind": "rbc", "preset": "reduced", "center": ["6 um", "5 um"], "angle_deg": 20}}]}}))
+sim.model.step(7)
+np.save({out!r}, np.concatenate([np.asarray(sim.solver.velocity()).ravel(), sim.structures.X.ravel()]))
+"""
+
+
+def test_kernels_compiled_here_and_loaded_from_the_cache_agree_bit_for_bit(tmp_path):
+    """A run in a process that compiles the kernels (an empty NUMBA_CACHE_DIR) and the same run
+    in a process that loads them from that cache give the same velocity and markers, bit for
+    bit: a resumed ensemble member on another worker depends on it. With the LLVM flag
+    'reassoc' in the LBM kernels they differed in the last bit (module docstring)."""
+    import os
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    outs = []
+    for i in range(2):
+        out = str(tmp_path / f"run{i}.npy")
+        r = subprocess.run([sys.executable, "-c", _FRESH_OR_CACHED.format(root=root, out=out)],
+                           env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        outs.append(np.load(out))
+    assert any((tmp_path / "cache").rglob("*.nbi"))      # the second run had a cache to load
+    assert np.array_equal(outs[0], outs[1])

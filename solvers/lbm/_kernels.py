@@ -81,8 +81,13 @@ are processed in ``_NCHUNK`` contiguous blocks (prange over blocks).
 
 Floating point: all arithmetic is done in the dtype of f (float32 kernels stay float32 and
 vectorise; computing float32 data in float64 registers did not vectorise and was slower).
-fastmath is on (not in ``guard_stats``, which must see NaN); error_model="numpy" (a zero density
-gives inf/nan, no exception).
+fast-math is on but for reassociation (``_FASTMATH``; not in ``guard_stats``, which must see
+NaN); error_model="numpy" (a zero density gives inf/nan, no exception). Why not 'reassoc':
+with it, a kernel compiled in the running process and the same kernel loaded from numba's disk
+cache by another process gave results different in the last bit (measured: the velocity of one
+LBM step 1e-16 relative apart), so a run resumed in another process (an ensemble's member on
+another worker) was not bit for bit the uninterrupted run on a cold cache. Without it the two are
+identical (tested: ``tests/test_lbm_kernels.py``).
 """
 import math
 
@@ -99,8 +104,10 @@ W = np.array([4 / 9, 1 / 9, 1 / 36, 1 / 9, 1 / 36, 1 / 9, 1 / 36, 1 / 9, 1 / 36]
 OPP = np.array([0, 5, 6, 7, 8, 1, 2, 3, 4], dtype=np.int64)
 CS2 = 1.0 / 3.0
 
-_JIT = dict(fastmath=True, cache=True, error_model="numpy")
-_PJIT = dict(parallel=True, fastmath=True, cache=True, error_model="numpy")
+#: LLVM fast-math flags of the kernels: all but 'reassoc' (module docstring)
+_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
+_JIT = dict(fastmath=_FASTMATH, cache=True, error_model="numpy")
+_PJIT = dict(parallel=True, fastmath=_FASTMATH, cache=True, error_model="numpy")
 
 
 def padded_nx(nx: int) -> int:
