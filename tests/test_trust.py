@@ -489,7 +489,7 @@ def test_a_scene_file_that_is_an_hdf5_file_says_so(finished_run):
 def test_an_interrupted_validation_says_how_to_rerun_it_and_leaves_nothing(tmp_path):
     import signal
     p = subprocess.Popen([sys.executable, "-m", "ibframe.cli", "validate", "poiseuille",
-                          "--resolutions", "32,64,128", "--no-progress", "--json",
+                          "--resolutions", "32,64,128,256", "--no-progress", "--json",
                           str(tmp_path / "p.json")], cwd=tmp_path, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True,
                          env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -500,7 +500,7 @@ def test_an_interrupted_validation_says_how_to_rerun_it_and_leaves_nothing(tmp_p
     assert p.returncode == 130, err
     assert err.strip().splitlines()[-1] == (
         "error: validate poiseuille: interrupted (a validation keeps no partial results or "
-        "checkpoints); rerun it with: ibframe validate poiseuille --resolutions 32,64,128 "
+        "checkpoints); rerun it with: ibframe validate poiseuille --resolutions 32,64,128,256 "
         f"--no-progress --json {tmp_path / 'p.json'}")
     assert "Traceback" not in err
     assert not list(tmp_path.rglob("*.ckpt.h5")) and not (tmp_path / "p.json").exists()
