@@ -477,7 +477,8 @@ def _cmd_ensemble(args) -> int:
 
 def _cmd_blood(args) -> int:
     from .ensemble import pool_runs, summary_lines
-    result = pool_runs(args.runs, _time_arg("--average-from", args.average_from), args.output)
+    result = pool_runs(args.runs, _time_arg("--average-from", args.average_from), args.output,
+                       average_to=_time_arg("--average-to", args.average_to))
     for line in summary_lines(result):
         print(line)
     print(f"ibframe: wrote {result['output']}/blood.json")
@@ -630,12 +631,15 @@ def make_parser() -> argparse.ArgumentParser:
         "platelets and walls) and pool them as an ensemble does: the cell-free layer at each "
         "wall by both definitions, the wall shear rate reached, the platelets' folded lateral "
         "histogram and near-wall excess with bootstrap intervals, over the later half of the "
-        "shortest run (or from --average-from); writes blood.json, blood.h5 (/histogram, "
+        "shortest run (or from --average-from, to --average-to); writes blood.json, blood.h5 (/histogram, "
         "/series), blood.png and blood_series.png.")
     b.add_argument("runs", nargs="+", metavar="RUN.h5", help="the runs' HDF5 files")
     b.add_argument("--average-from", metavar="TIME",
                    help="start of the averaging window, simulated time, e.g. '200 ms' (default: "
                    "half the shortest run)")
+    b.add_argument("--average-to", metavar="TIME",
+                   help="end of the averaging window, simulated time, e.g. '167 ms' (default: "
+                   "the end of the shortest run)")
     b.add_argument("--output", metavar="DIR",
                    help="folder for the files (default: the first run's folder)")
     b.set_defaults(func=_cmd_blood)

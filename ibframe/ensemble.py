@@ -385,10 +385,13 @@ def _platelet_radius(scene) -> float:
     return 0.5 * float(scene.packing.platelet_diameter)
 
 
-def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> dict:
+def pool_runs(paths: list, average_from: "float | None" = None, output=None,
+              average_to: "float | None" = None) -> dict:
     """The statistics of :func:`aggregate` for runs written by ``ibframe run`` (or any
     ``NAME.h5`` with cells and walls): each file one member, pooled over [t_from, t_end], t_end
-    the earliest last frame among the files and t_from ``average_from`` (default t_end / 2).
+    ``average_to`` (default the earliest last frame among the files: a window that ends earlier
+    compares runs of different lengths over one span) and t_from ``average_from`` (default
+    t_end / 2).
     Written as ``blood.json``, ``blood.h5``, ``blood.png``, ``blood_series.png`` in ``output``
     (default: the first file's folder). Raises IbframeError, naming the file, for a file that is
     missing, not a run's output, or without red cells and walls."""
@@ -422,9 +425,14 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None) -> 
         members.append({"index": i, "seed": int(sc.seed), "h5": str(p.resolve()),
                         "t": ends[-1]})
     t_end = min(ends)
+    if average_to is not None:
+        if not 0 < average_to <= t_end * (1 + 1e-9):
+            raise IbframeError(f"--average-to {average_to!r} s: must be > 0 and no later than "
+                               f"the earliest end of the runs ({t_end:.6g} s)")
+        t_end = min(float(average_to), t_end)
     if average_from is not None and not 0 <= average_from < t_end:
         raise IbframeError(f"--average-from {average_from!r} s: must be >= 0 and before the "
-                           f"earliest end of the runs ({t_end:.6g} s)")
+                           f"end of the window ({t_end:.6g} s)")
     result = aggregate(members, scene, average_from, t_end=t_end)
     out = Path(output) if output is not None else Path(paths[0]).resolve().parent
     out.mkdir(parents=True, exist_ok=True)

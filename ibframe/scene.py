@@ -242,6 +242,17 @@ class IBOptions:
     """Steps between the blow-up checks (non-finite values, stretch, area, density, Mach)."""
     max_area_change: Number(gt=0) = 0.2
     """Blow-up guard: stop when a cell's enclosed area changes by more than this fraction."""
+    wall_repulsion_range: Quantity("length", ge=0) = 0.0
+    """Channel walls only: membrane markers closer to a wall than this are pushed back with
+    the traction wall_repulsion_stiffness x (range - distance), e.g. '0.5 um' (about h); 0, the
+    default, is off, as in Crowl & Fogelson 2010, whose halfway bounce-back walls reach no marker
+    before it is on them. It stands for the lubrication film a grid of spacing h cannot resolve;
+    README "A wall that pushes back" measures what it changes."""
+    wall_repulsion_stiffness: Quantity("force_density", gt=0) = 2.0e9
+    """Stiffness of the wall repulsion, traction per unit overlap, e.g. '2e9 N/m^3' (the
+    default: 1000 Pa at 0.5 um of overlap, a few times a red cell's membrane tension over its
+    radius; a marker's spring is this times its spacing, so refining the markers changes
+    nothing)."""
 
 
 @scene_dataclass

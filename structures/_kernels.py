@@ -191,6 +191,37 @@ def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, wor
 
 
 @nb.njit(parallel=True, **_JIT)
+def wall_repulsion(X, w, d0, width, out):
+    """out[k, 1] += w[k] (max(d0 - y_k, 0) - max(d0 - (width - y_k), 0)): the short-range push of
+    the channel walls y = 0 and y = width on every marker closer than d0 [m], the negative
+    gradient of E = sum_k 1/2 w_k [max(d0 - y_k, 0)^2 + max(d0 - (width - y_k), 0)^2].
+
+    X : (N, 2) [m]; w : (N,) [N/m^2] (kappa ell_k: the stiffness kappa [N/m^3] times the marker's
+    rest dual length, so the traction does not change with the marker density); out : (N, 2)
+    [N/m], added to. Not in Crowl & Fogelson 2010 (their walls reach no marker before it is on
+    the halfway bounce-back line, section 2.4): a harmonic contact force standing for the
+    lubrication film between a cell and the wall that a grid of spacing h cannot resolve.
+    Parallel over markers (each writes its own entries).
+    """
+    for k in nb.prange(X.shape[0]):
+        y = X[k, 1]
+        out[k, 1] += w[k] * (max(d0 - y, 0.0) - max(d0 - (width - y), 0.0))
+
+
+def wall_repulsion_reference(X, w, d0, width):
+    """Plain-numpy reference of :func:`wall_repulsion`: the (N, 2) force alone [N/m]."""
+    F = np.zeros_like(X)
+    F[:, 1] = w * (np.maximum(d0 - X[:, 1], 0.0) - np.maximum(d0 - (width - X[:, 1]), 0.0))
+    return F
+
+
+def wall_repulsion_energy(X, w, d0, width):
+    """Energy [J/m] of :func:`wall_repulsion`, plain numpy."""
+    return float(np.sum(0.5 * w * (np.maximum(d0 - X[:, 1], 0.0) ** 2
+                                   + np.maximum(d0 - (width - X[:, 1]), 0.0) ** 2)))
+
+
+@nb.njit(parallel=True, **_JIT)
 def areas_and_stretch(X, offsets, L0, Lx, area, lam):
     """Per cell c the enclosed area area[c] [m^2] and per edge k -> nxt[k] its stretch
     lam[k] = |X_nxt - X_k| / L0[k] (the blow-up guard's quantities), in one pass per cell.

@@ -224,5 +224,14 @@ def build_cells(scene, h: float, Lx: float, walls: bool, width: float) -> Membra
              "(Crowl & Fogelson 2010, section 2.2)"] if coarse else [])
     warn += _unresolved(scene, params, h)
     warn += _held_back(scene, params)
+    d0 = scene.ib.wall_repulsion_range
+    if d0 > 0 and not walls:
+        raise CellError(f"ib.wall_repulsion_range = {d0 * 1e6:.4g} um: the domain has no walls "
+                        "(domain.y_boundary = 'periodic'); leave it 0")
+    if d0 > 0 and not d0 < 0.25 * width:
+        raise CellError(f"ib.wall_repulsion_range = {d0 * 1e6:.4g} um: must be below a quarter "
+                        f"of the channel's width ({0.25 * width * 1e6:.4g} um); about h is meant")
+    rep = (d0, scene.ib.wall_repulsion_stiffness, width) if d0 > 0 else None
     return MembraneSet(params, Lx, initial=initial, max_stretch=scene.ib.max_stretch,
-                       max_area_change=scene.ib.max_area_change, warnings=warn)
+                       max_area_change=scene.ib.max_area_change, warnings=warn,
+                       wall_repulsion=rep)

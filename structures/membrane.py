@@ -127,12 +127,16 @@ class MembraneSet(Structure):
     initial : optional list (per cell) of (N_i, 2) initial positions [m] (absolute).
     max_stretch, max_area_change : the blow-up guard's bounds (:meth:`guard`; the scene's
         ib.max_stretch and ib.max_area_change). warnings : set-up warnings (:meth:`warnings`).
+    wall_repulsion : optional (range d0 [m], stiffness kappa [N/m^3], channel width [m]): every
+        marker closer than d0 to the wall y = 0 or y = width is pushed back with the traction
+        kappa (d0 - d) (``_kernels.wall_repulsion``; the scene's ib.wall_repulsion_range and
+        ib.wall_repulsion_stiffness); None: no such force.
     """
 
     name = "cells"
 
     def __init__(self, cells, Lx: float, initial=None, max_stretch: float = 3.0,
-                 max_area_change: float = 0.2, warnings=()):
+                 max_area_change: float = 0.2, warnings=(), wall_repulsion=None):
         self._warnings = list(warnings)
         self.cells = list(cells)
         self.Lx = float(Lx)
@@ -178,6 +182,11 @@ class MembraneSet(Structure):
         self._work = np.empty((7, len(self._X0)))
         self._iL02 = 1.0 / self.L0 ** 2         # rest lengths are fixed
         self._area0 = self.areas(self._X0)      # the guard's reference areas
+        self.wall_repulsion = None
+        if wall_repulsion is not None and wall_repulsion[0] > 0:
+            d0, kappa, width = (float(v) for v in wall_repulsion)
+            self.wall_repulsion = (d0, kappa, width)
+            self._w_rep = kappa * self.ell     # per-marker spring constant [N/m^2]
 
     # -- the Structure contract beyond forces ----------------------------------------------
     def body_offsets(self) -> np.ndarray:
@@ -221,6 +230,12 @@ class MembraneSet(Structure):
         if not len(self.cells):
             return None
         E = self.stiffness()
+        if self.wall_repulsion is not None:
+            # the wall's spring kappa ell_k on one marker, as the tension E that gives a chain of
+            # springs E / ell its top mode 4 E / ell: E_wall = kappa ell^2 / 4 (an estimate)
+            kappa = self.wall_repulsion[1]
+            E = np.maximum(E, [0.25 * kappa * float(np.max(self.ell[self.cell_slice(i)])) ** 2
+                               for i in range(len(self.cells))])
         i = int(np.argmax(E))
         return (scale / math.sqrt(E[i]), i) if E[i] > 0 else None
 
@@ -245,11 +260,19 @@ class MembraneSet(Structure):
         _kernels.membrane_forces(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
                                  self._iL02, self.theta0, self.ell, self.law, self.c1, self.c2,
                                  self.EB, self.Lx, out, self._work)
+        if self.wall_repulsion is not None:
+            d0, _, width = self.wall_repulsion
+            _kernels.wall_repulsion(np.ascontiguousarray(X, dtype=np.float64), self._w_rep, d0,
+                                    width, out)
         return out
 
     def energy(self, X: np.ndarray) -> float:
-        """Elastic energy per unit depth [J/m]."""
-        return _kernels.membrane_energy(X, *self._args())
+        """Elastic energy per unit depth [J/m] (with the walls' repulsion, when on)."""
+        E = _kernels.membrane_energy(X, *self._args())
+        if self.wall_repulsion is not None:
+            d0, _, width = self.wall_repulsion
+            E += _kernels.wall_repulsion_energy(X, self._w_rep, d0, width)
+        return E
 
     def areas(self, X: np.ndarray) -> np.ndarray:
         """(n_cells,) enclosed areas [m^2]: shoelace over each cell's outline made contiguous by

@@ -247,3 +247,49 @@ def test_midpoint_reuses_the_lbm_velocity_across_steps_exactly(monkeypatch):
     assert np.array_equal(X0, X1)
     with pytest.raises(ValueError):
         sim.solver.current_velocity()[0, 0, 0] = 1.0        # read-only
+
+
+@pytest.mark.parametrize("over,words", [
+    ({"domain": {"y_boundary": "periodic"}, "flow": None},
+     ["ib.wall_repulsion_range = 0.5 um", "no walls"]),
+    ({"ib": {"wall_repulsion_range": "5 um"}}, ["ib.wall_repulsion_range = 5 um", "quarter"]),
+    ({"ib": {"wall_repulsion_range": "-1 um"}}, ["ib.wall_repulsion_range"]),
+    ({"ib": {"wall_repulsion_range": "0.5 um", "wall_repulsion_stiffness": "0 N/m^3"}},
+     ["ib.wall_repulsion_stiffness"]),
+])
+def test_bad_wall_repulsion_is_a_one_line_error(over, words):
+    raw = merged(scene([RBC]), ib={"wall_repulsion_range": "0.5 um"})
+    with pytest.raises(ibframe.SceneError) as ei:
+        ibframe.build(ibframe.load_scene(merged(raw, **over)))
+    msg = str(ei.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, msg
+
+
+@pytest.mark.parametrize("solver", available_solvers())
+def test_wall_repulsion_pushes_a_cell_off_the_wall_on_every_solver(solver):
+    """A platelet 0.25 um above the bottom wall (h/2) in fluid at rest: with a 1 um range the
+    wall pushes it up (centroid speed > 0), the top of the channel is out of reach, and the
+    push is the fluid's doing: the total force the markers spread equals the repulsion's
+    analytic sum (membrane forces sum to zero). Without it the platelet barely moves."""
+    plt = PLT | {"center": ["10 um", "1.25 um"]}
+    base = scene([plt], solver=solver, flow={"top_wall_velocity": "0 m/s",
+                                             "bottom_wall_velocity": "0 m/s"},
+                 time={"dt": "1e-8 s", "duration": "1e-6 s"})
+    speeds = {}
+    for d0 in ("0 um", "1 um"):
+        sim = ibframe.build(ibframe.load_scene(merged(base, ib={"wall_repulsion_range": d0})))
+        c = sim.cells
+        X0 = sim.structures.X[c.n_markers * 0:c.n_markers].copy()
+        if d0 != "0 um":
+            F = c.forces(X0).copy()
+            y = X0[:, 1]
+            total = np.sum(2e9 * c.ell * np.clip(1e-6 - y, 0, None))
+            assert np.sum(F[:, 1]) == pytest.approx(total, rel=1e-9)
+            assert abs(np.sum(F[:, 0])) < 1e-9 * total
+        y0 = c.diagnostics(X0)["centroid"][0, 1]
+        sim.run(progress=False, output=False)
+        speeds[d0] = (c.diagnostics(sim.structures.X[:c.n_markers])["centroid"][0, 1] - y0) / 1e-6
+    assert speeds["1 um"] > 0
+    assert abs(speeds["0 um"]) < 0.05 * speeds["1 um"], speeds

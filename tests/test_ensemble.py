@@ -152,6 +152,19 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
         units += [s["platelet_y"][use, k] for k in range(3)]
     ref = near_wall_excess(units, 0.0, 20e-6, 25, n_boot=2000, seed=0)
     assert p["excess"]["excess_ratio"] == pytest.approx(ref["excess_ratio"], rel=1e-12)
+    # --average-to: the two long runs over the short one's span pool those frames alone
+    units = []
+    for f in files[:2]:
+        s = blood_series(f)
+        use = (s["t"] >= 1e-6 - 1e-12) & (s["t"] <= 2e-6 * (1 + 1e-9))
+        units += [s["platelet_y"][use, k] for k in range(3)]
+    q = en.pool_runs(files[:2], average_from=1e-6, average_to=2e-6, output=tmp_path / "bl3")
+    assert q["window_s"] == pytest.approx([1e-6, 2e-6], rel=1e-9) and q["frames_used"] == 4
+    ref = near_wall_excess(units, 0.0, 20e-6, 25, n_boot=2000, seed=0)
+    assert q["excess"]["excess_ratio"] == pytest.approx(ref["excess_ratio"], rel=1e-12)
+    for bad in ("5e-6 s", "0 s"):
+        assert main(["blood", *files, "--average-to", bad]) == 2
+    assert main(["blood", *files, "--average-from", "3 us", "--average-to", "2 us"]) == 2
     # the layer of the first frame is the first frame's layer, both walls, each run
     s0 = blood_series(files[0])
     assert p["members"][0]["cfl_membrane_start_um"] == pytest.approx(

@@ -226,3 +226,50 @@ def test_presets_are_the_scene_words_and_the_reduced_one_differs_only_in_k():
     K = [c.area_modulus for c in sim.cells.cells if c.kind == "rbc"]
     assert K[0] == RBC_PRESETS["reduced"]["area_modulus"] and K[1] == pytest.approx(7e-3)
     assert len(K) > 2 and all(k == RBC_PRESETS["reduced"]["area_modulus"] for k in K[2:])
+
+
+def wall_cells(d0=0.3e-6, width=20e-6):
+    """A platelet touching each wall of a 20 um channel (markers inside the range d0 of both
+    walls, some nearly on them), with the walls' repulsion on."""
+    cs = [CellParams(kind="platelet", center=(10e-6, 1.05e-6), spacing=H / 2, **PLATELET_DEFAULTS),
+          CellParams(kind="platelet", center=(30e-6, width - 1.1e-6), spacing=H / 2,
+                     **PLATELET_DEFAULTS)]
+    m = MembraneSet(cs, LX, wall_repulsion=(d0, 2e9, width))
+    X = m.initial_positions() + 0.02 * H * np.random.default_rng(4).normal(size=(m.n_markers, 2))
+    return m, X
+
+
+def test_wall_repulsion_is_the_analytic_push_and_matches_numpy():
+    """Each marker within d0 of a wall gets kappa ell_k (d0 - d) away from it, the rest nothing:
+    the kernel's force (membrane forces subtracted) against the closed form and the numpy
+    reference, to round-off."""
+    m, X = wall_cells()
+    d0, kappa, width = m.wall_repulsion
+    F = m.forces(X).copy()
+    m.wall_repulsion = None
+    Fm = m.forces(X).copy()
+    m.wall_repulsion = (d0, kappa, width)
+    y = X[:, 1]
+    expect = kappa * m.ell * (np.clip(d0 - y, 0, None) - np.clip(d0 - (width - y), 0, None))
+    assert np.count_nonzero(y < d0) >= 3 and np.count_nonzero(width - y < d0) >= 3
+    scale = np.max(np.abs(expect))
+    np.testing.assert_allclose((F - Fm)[:, 1], expect, rtol=0, atol=1e-12 * scale + 1e-12 * np.max(np.abs(Fm)))
+    assert np.all((F - Fm)[:, 0] == 0)
+    R = _kernels.wall_repulsion_reference(X, m._w_rep, d0, width)
+    np.testing.assert_allclose(R[:, 1], expect, rtol=1e-13, atol=1e-15 * scale)
+
+
+def test_wall_repulsion_is_minus_its_energy_gradient():
+    """The membranes' forces with the repulsion on are the negative gradient of the energy
+    with it (central differences at markers inside and outside the range)."""
+    m, X = wall_cells()
+    F = m.forces(X).copy()
+    near = np.flatnonzero(np.minimum(X[:, 1], m.wall_repulsion[2] - X[:, 1]) < m.wall_repulsion[0])
+    idx = np.concatenate([near[:10], [0, m.n_markers // 3]])
+    eps = 1e-6 * H
+    for k in idx:
+        Xp, Xm = X.copy(), X.copy()
+        Xp[k, 1] += eps
+        Xm[k, 1] -= eps
+        g = (m.energy(Xp) - m.energy(Xm)) / (2 * eps)
+        assert -g == pytest.approx(F[k, 1], rel=1e-5, abs=1e-7 * np.max(np.abs(F)))
