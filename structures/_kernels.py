@@ -137,27 +137,15 @@ def _interleave(fx, fy, flat, n):
         flat[2 * j + 1] = fy[j]
 
 
-@nb.njit(**_JIT)
-def _wall_push(Xc, w, d0, width, flat, n):
-    """flat[2 j + 1] += w[j] (max(d0 - y_j, 0) - max(d0 - (width - y_j), 0)), j < n: the walls'
-    repulsion (:func:`wall_repulsion_reference`) on one cell's markers, in the forces' pass."""
-    for j in range(n):
-        y = Xc[j, 1]
-        flat[2 * j + 1] += w[j] * (max(d0 - y, 0.0) - max(d0 - (width - y), 0.0))
-
-
 @nb.njit(parallel=True, **_JIT)
-def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, work,
-                    wrep, d0, width):
+def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, work):
     """out[k] = -dE/dX_k (N/m per depth) for all markers (energy: module docstring).
 
     X : (N, 2) [m], C-contiguous; offsets : (n_cells + 1,) int64, cell c's ring is markers
     offsets[c] .. offsets[c+1]-1 in order (so nxt[k] = k + 1 and prv[k] = k - 1 within a ring);
     per marker iL02 = 1 / L0^2 [1/m^2] and theta0, ell, law, c1, c2, EB as in the module
     docstring (law, c1, c2, EB are read at a cell's first marker: constant per cell); Lx [m]
-    the period in x; out : (N, 2) [N/m], C-contiguous, overwritten; work : (7, N) scratch;
-    wrep (N,) [N/m^2], d0 [m], width [m]: the walls' repulsion (:func:`wall_repulsion_reference`)
-    added when d0 > 0 (wrep is then read; pass any array with d0 = 0).
+    the period in x; out : (N, 2) [N/m], C-contiguous, overwritten; work : (7, N) scratch.
 
     Parallel over cells, three passes per cell (no races: a cell writes only its own entries):
     (1) per edge k -> k+1 its vector b_k, 1/|b_k|^2 and T_k/|b_k|; (2) per vertex the bending
@@ -200,30 +188,35 @@ def membrane_forces(X, offsets, iL02, theta0, ell, law, c1, c2, EB, Lx, out, wor
         fx[j], fy[j] = _vertex_force(bx[j - 1], by[j - 1], bx[j], by[j], tn[j - 1], tn[j],
                                      il2[j - 1], il2[j], m[j - 1], m[j], m[0])
         _interleave(fx, fy, flat[2 * s:2 * e], n)
-        if d0 > 0.0:
-            _wall_push(Xc, wrep[s:e], d0, width, flat[2 * s:2 * e], n)
+
+
+@nb.njit(parallel=True, **_JIT)
+def wall_repulsion(X, w, d0, width, out):
+    """out[k, 1] += w[k] (max(d0 - y_k, 0) - max(d0 - (width - y_k), 0)): the short-range push of
+    the channel walls y = 0 and y = width on every marker closer than d0 [m], the negative
+    gradient of E = sum_k 1/2 w_k [max(d0 - y_k, 0)^2 + max(d0 - (width - y_k), 0)^2].
+
+    X : (N, 2) [m]; w : (N,) [N/m^2] (kappa ell_k: the stiffness kappa [N/m^3] times the marker's
+    rest dual length, so the traction does not change with the marker density); out : (N, 2)
+    [N/m], added to. Not in Crowl & Fogelson 2010 (their walls reach no marker before it is on
+    the halfway bounce-back line, section 2.4): a harmonic contact force standing for the
+    lubrication film between a cell and the wall that a grid of spacing h cannot resolve.
+    Parallel over markers (each writes its own entries).
+    """
+    for k in nb.prange(X.shape[0]):
+        y = X[k, 1]
+        out[k, 1] += w[k] * (max(d0 - y, 0.0) - max(d0 - (width - y), 0.0))
 
 
 def wall_repulsion_reference(X, w, d0, width):
-    """The walls' short-range push on every marker closer than d0 [m] to the channel walls
-    y = 0 and y = width: F_k = (0, w_k (max(d0 - y_k, 0) - max(d0 - (width - y_k), 0))), the
-    negative gradient of E = sum_k 1/2 w_k [max(d0 - y_k, 0)^2 + max(d0 - (width - y_k), 0)^2]
-    (:func:`wall_repulsion_energy`); plain numpy, the reference of what :func:`membrane_forces`
-    adds when its d0 > 0.
-
-    X : (N, 2) [m]; w : (N,) [N/m^2] (kappa ell_k: the stiffness kappa [N/m^3] times the marker's
-    rest dual length, so the traction does not change with the marker density); returns the
-    (N, 2) force [N/m]. Not in Crowl & Fogelson 2010 (their walls reach no marker before it is on
-    the halfway bounce-back line, section 2.4): a harmonic contact force standing for the
-    lubrication film between a cell and the wall that a grid of spacing h cannot resolve.
-    """
+    """Plain-numpy reference of :func:`wall_repulsion`: the (N, 2) force alone [N/m]."""
     F = np.zeros_like(X)
     F[:, 1] = w * (np.maximum(d0 - X[:, 1], 0.0) - np.maximum(d0 - (width - X[:, 1]), 0.0))
     return F
 
 
 def wall_repulsion_energy(X, w, d0, width):
-    """Energy [J/m] of :func:`wall_repulsion_reference`, plain numpy."""
+    """Energy [J/m] of :func:`wall_repulsion`, plain numpy."""
     return float(np.sum(0.5 * w * (np.maximum(d0 - X[:, 1], 0.0) ** 2
                                    + np.maximum(d0 - (width - X[:, 1]), 0.0) ** 2)))
 

@@ -129,9 +129,8 @@ class MembraneSet(Structure):
         ib.max_stretch and ib.max_area_change). warnings : set-up warnings (:meth:`warnings`).
     wall_repulsion : optional (range d0 [m], stiffness kappa [N/m^3], channel width [m]): every
         marker closer than d0 to the wall y = 0 or y = width is pushed back with the traction
-        kappa (d0 - d) (``_kernels.wall_repulsion_reference``, added inside the forces kernel;
-        the scene's ib.wall_repulsion_range and ib.wall_repulsion_stiffness); None: no such
-        force.
+        kappa (d0 - d) (``_kernels.wall_repulsion``; the scene's ib.wall_repulsion_range and
+        ib.wall_repulsion_stiffness); None: no such force.
     """
 
     name = "cells"
@@ -184,7 +183,6 @@ class MembraneSet(Structure):
         self._iL02 = 1.0 / self.L0 ** 2         # rest lengths are fixed
         self._area0 = self.areas(self._X0)      # the guard's reference areas
         self.wall_repulsion = None
-        self._w_rep = self.ell          # read by the kernel only when the repulsion is on
         if wall_repulsion is not None and wall_repulsion[0] > 0:
             d0, kappa, width = (float(v) for v in wall_repulsion)
             self.wall_repulsion = (d0, kappa, width)
@@ -259,10 +257,13 @@ class MembraneSet(Structure):
         """(N, 2) marker forces [N/m] = -dE/dX (numba kernel), into ``out`` (C-contiguous
         float64) when given, else into a buffer reused by the next call."""
         out = self._F if out is None else out
-        d0, _, width = self.wall_repulsion or (0.0, 0.0, 0.0)
         _kernels.membrane_forces(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
                                  self._iL02, self.theta0, self.ell, self.law, self.c1, self.c2,
-                                 self.EB, self.Lx, out, self._work, self._w_rep, d0, width)
+                                 self.EB, self.Lx, out, self._work)
+        if self.wall_repulsion is not None:
+            d0, _, width = self.wall_repulsion
+            _kernels.wall_repulsion(np.ascontiguousarray(X, dtype=np.float64), self._w_rep, d0,
+                                    width, out)
         return out
 
     def energy(self, X: np.ndarray) -> float:
