@@ -250,8 +250,8 @@ class IBOptions:
     README "A wall that pushes back" measures what it changes."""
     wall_repulsion_stiffness: Quantity("force_density", gt=0) = 2.0e9
     """Stiffness of the wall repulsion, traction per unit overlap, e.g. '2e9 N/m^3' (the
-    default: 1000 Pa at 0.5 um of overlap, a few times a red cell's membrane tension over its
-    radius; a marker's spring is this times its spacing, so refining the markers changes
+    default: 1000 Pa at 0.5 um of overlap, 760 times the wall's viscous stress at 1100 1/s in
+    1.2 cP; a marker's spring is this times its rest spacing, so refining the markers changes
     nothing)."""
 
 
