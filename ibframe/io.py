@@ -139,12 +139,14 @@ def superblock_checksum_ok(path) -> bool:
 def open_for_reading(path):
     """An h5py.File of a run's output, read-only: plainly when no run is writing it (so that
     HDF5 checks it is whole: a truncated copy is refused), in SWMR mode when a run is writing
-    it (or was killed while it did)."""
+    it (or was killed while it did). A file whose writer is alive may look truncated for a
+    moment (the superblock's end of file ahead of the bytes written): read in SWMR mode, which
+    does not check the end."""
     import h5py
     try:
         return h5py.File(path, "r")
     except OSError as exc:
-        if "truncated" in str(exc):
+        if "truncated" in str(exc) and being_written(path) is None:
             raise
         return h5py.File(path, "r", swmr=True)
 

@@ -85,3 +85,42 @@ def test_validate_rejects_a_non_positive_t_end(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "--t-end must be > 0 s" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.json").exists()
+
+
+_HOLD = """
+import os, socket, sys, time
+import h5py, numpy as np
+f = h5py.File(sys.argv[1], "w", libver="latest")
+f.attrs["writer_pid"] = os.getpid()
+f.attrs["writer_host"] = socket.gethostname()
+f.create_dataset("frames/time", data=np.arange(4000.0), maxshape=(None,), chunks=(1000,))
+f.swmr_mode = True
+f.flush()
+print("ready", flush=True)
+time.sleep(120)
+"""
+
+
+def test_a_live_run_file_that_looks_truncated_is_read_and_a_dead_one_refused(tmp_path):
+    """While its writer is alive a run's file can look truncated for a moment (the superblock's
+    end of file ahead of the bytes on disk): open_for_reading then reads it in SWMR mode; once
+    the writer is gone the same file is refused as truncated."""
+    import signal
+
+    from ibframe.io import open_for_reading
+    path = tmp_path / "live.h5"
+    p = subprocess.Popen([sys.executable, "-c", _HOLD, str(path)], stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        with open(path, "r+b") as fh:
+            fh.truncate(path.stat().st_size - 500)
+        with pytest.raises(OSError, match="truncated"):
+            h5py.File(path, "r")
+        with open_for_reading(path) as f:
+            assert f.swmr_mode and f["frames/time"].shape == (4000,)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    with pytest.raises(OSError, match="truncated"):
+        open_for_reading(path)
