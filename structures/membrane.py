@@ -257,13 +257,12 @@ class MembraneSet(Structure):
         """(N, 2) marker forces [N/m] = -dE/dX (numba kernel), into ``out`` (C-contiguous
         float64) when given, else into a buffer reused by the next call."""
         out = self._F if out is None else out
-        _kernels.membrane_forces(np.ascontiguousarray(X, dtype=np.float64), self.offsets,
-                                 self._iL02, self.theta0, self.ell, self.law, self.c1, self.c2,
-                                 self.EB, self.Lx, out, self._work)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        _kernels.membrane_forces(X, self.offsets, self._iL02, self.theta0, self.ell, self.law,
+                                 self.c1, self.c2, self.EB, self.Lx, out, self._work)
         if self.wall_repulsion is not None:
             d0, _, width = self.wall_repulsion
-            _kernels.wall_repulsion(np.ascontiguousarray(X, dtype=np.float64), self._w_rep, d0,
-                                    width, out)
+            _kernels.wall_repulsion(X, self._w_rep, d0, width, out)
         return out
 
     def energy(self, X: np.ndarray) -> float:

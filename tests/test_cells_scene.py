@@ -281,7 +281,7 @@ def test_wall_repulsion_pushes_a_cell_off_the_wall_on_every_solver(solver):
     for d0 in ("0 um", "1 um"):
         sim = ibframe.build(ibframe.load_scene(merged(base, ib={"wall_repulsion_range": d0})))
         c = sim.cells
-        X0 = sim.structures.X[c.n_markers * 0:c.n_markers].copy()
+        X0 = sim.structures.X[:c.n_markers].copy()
         if d0 != "0 um":
             F = c.forces(X0).copy()
             y = X0[:, 1]
