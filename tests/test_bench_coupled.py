@@ -32,6 +32,19 @@ def test_bench_coupled_report_is_consistent(fluid):
     assert math.isclose(r["ib_over_floor_all"], r["ib_seconds"] / sum(full.values()),
                         rel_tol=1e-12)
     assert r["ib_over_floor_all"] < r["ib_over_floor"]
+    # the forces' arithmetic: a set of whole cells (the bench's red cells have 277 markers each)
+    # within 4096 markers, and the roofline floor takes the larger of it and the forces' stream
+    arith = r["forces_arithmetic"]
+    assert arith["markers_in_cache"] == 14 * 277
+    assert arith["ns_per_marker_in_cache"] > 0 and arith["ns_per_marker_all"] > 0
+    assert math.isclose(arith["seconds"], arith["ns_per_marker_in_cache"] * 1e-9 * 38780
+                        / r["threads"], rel_tol=1e-12)
+    roof = r["floor_roofline_seconds"]
+    assert roof["forces_stream"] == max(full["forces_stream"], arith["seconds"])
+    assert all(roof[key] == full[key] for key in full if key != "forces_stream")
+    assert math.isclose(r["ib_over_floor_roofline"], r["ib_seconds"] / sum(roof.values()),
+                        rel_tol=1e-12)
+    assert r["ib_over_floor_roofline"] <= r["ib_over_floor_all"]
     iso = r["isolated_seconds"]
     assert set(IB_PHASES) <= set(iso)
     assert math.isclose(r["isolated_ib_over_fluid_step"],

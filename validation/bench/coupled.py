@@ -21,6 +21,15 @@ scheme. Reported (seconds):
   indices) (:func:`validation.bench._kernels.probe_stream_forces`, ``probe_stream_stencil``):
   the memory floor of every IB phase (``ib_over_floor_all``); what it leaves of the forces and
   stencils is arithmetic.
+* ``forces_arithmetic``: the membrane forces' own arithmetic, the floor memory traffic does not
+  give: the force kernel on the first cells that hold at most 4096 markers (their arrays, about
+  140 bytes per marker, then stay in a 1 MB L2 cache; enough markers that the kernel's launch
+  is a small part of the call), one thread, per marker (``ns_per_marker_in_cache``; beside it the same on
+  all the cells, ``ns_per_marker_all``: equal when the kernel is bound by its arithmetic, not
+  by memory), and scaled to all the membranes' markers over the threads with perfect scaling
+  (``seconds``: a lower bound). ``floor_roofline_seconds``: ``floor_all_seconds`` with the
+  forces' stream replaced by the larger of it and that arithmetic (each phase's floor the larger
+  of its memory traffic and, where measured, its arithmetic); ``ib_over_floor_roofline``.
 """
 from __future__ import annotations
 
@@ -79,6 +88,31 @@ def _median_time(fn, k, blocks=5):
     """Median of ``blocks`` means over k calls each (the statistic of the in-step split)."""
     fn()
     return statistics.median(_timeit(fn, k) for _ in range(blocks))
+
+
+def _forces_in_cache(cells, nthreads: int, k: int, budget: int = 4096) -> dict:
+    """``forces_arithmetic`` of the report (module docstring): the force kernel of the membrane
+    set ``cells`` on a set of its first cells (at least one, at most ``budget`` markers unless
+    one cell has more), one thread, against the same on all its cells, and the in-cache time
+    scaled to all its markers over ``nthreads``."""
+    import numba
+
+    m = 1
+    while m < len(cells.cells) and cells.offsets[m + 1] <= budget:
+        m += 1
+    sub = type(cells)(cells.cells[:m], cells.Lx)
+    Xs, X = sub.initial_positions(), cells.initial_positions()
+    out_s, out = np.empty_like(Xs), np.empty_like(X)
+    n_sub, n = sub.n_markers, cells.n_markers
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        t_sub = _median_time(lambda: sub.forces(Xs, out=out_s), max(20, k * n // n_sub))
+        t_all = _median_time(lambda: cells.forces(X, out=out), max(5, k))
+    finally:
+        numba.set_num_threads(before)
+    return {"markers_in_cache": n_sub, "ns_per_marker_in_cache": t_sub / n_sub * 1e9,
+            "ns_per_marker_all": t_all / n * 1e9, "seconds": t_sub * n / n_sub / nthreads}
 
 
 class _PhaseClock:
@@ -191,7 +225,9 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
                   lambda: _kernels.probe_stream_forces(X, A[0], A[1], A[2], Fs), k),
               "stencil_stream": len(faces) * _median_time(
                   lambda: _kernels.probe_stream_stencil(X, Ws), k)}
+    arith = _forces_in_cache(sim.cells, nthreads, k)
     record.stop()
+    roof = {**floor, **stream, "forces_stream": max(stream["forces_stream"], arith["seconds"])}
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "precision": str(f.dtype),
             "grid": [g.nx, g.interior.stop - g.interior.start],
@@ -211,6 +247,9 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
             "ib_over_floor": ib / sum(floor.values()),
             "floor_all_seconds": {**floor, **stream},
             "ib_over_floor_all": ib / (sum(floor.values()) + sum(stream.values())),
+            "forces_arithmetic": arith,
+            "floor_roofline_seconds": roof,
+            "ib_over_floor_roofline": ib / sum(roof.values()),
             "warnings": sim.warnings, **record.fields()}
 
 
