@@ -141,8 +141,8 @@ def test_example_scenes_validate(name):
 @pytest.mark.parametrize("hct,preset", [(20, "quick"), (40, "quick"), (20, "fine"), (40, "fine")])
 def test_quick_whole_blood_scenes_pack_and_run_below_the_membrane_limit(hct, preset):
     """The quick presets pack their hematocrit at h = 0.5 um (the structured start: the random
-    one jams there at 40 %), the fine ones at 0.25 um (the 40 % one with the walls' repulsion on),
-    and their dt is 0.67 of the reduced red cell's explicit-IB limit (to 1 %), below the 0.7 the
+    one jams there at 40 %), the fine ones at 0.25 um (the 40 % one with the walls' repulsion on,
+    the 20 % one in float32), and their dt is 0.67 of the reduced red cell's explicit-IB limit (to 1 %), below the 0.7 the
     validation cases use, as their comment says."""
     import warnings
 
@@ -151,6 +151,8 @@ def test_quick_whole_blood_scenes_pack_and_run_below_the_membrane_limit(hct, pre
     sc = load_scene(EXAMPLES / f"whole_blood_{hct}_{preset}.toml")
     assert sc.domain.h == pytest.approx(0.5e-6 if preset == "quick" else 0.25e-6)
     assert sc.ib.wall_repulsion_range == (0.5e-6 if (hct, preset) == (40, "fine") else 0.0)
+    assert sc.solver_options.precision == ("float32" if (hct, preset) == (20, "fine")
+                                           else "float64")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IbframeWarning)
         sim = build(sc)
