@@ -40,7 +40,8 @@ def test_bench_coupled_report_is_consistent(fluid):
     assert math.isclose(arith["seconds"], arith["ns_per_marker_in_cache"] * 1e-9 * 38780
                         / r["threads"], rel_tol=1e-12)
     roof = r["floor_roofline_seconds"]
-    assert roof["forces_stream"] == max(full["forces_stream"], arith["seconds"])
+    assert set(roof) == set(full) - {"forces_stream"} | {"forces"}
+    assert roof["forces"] == max(full["forces_stream"], arith["seconds"])
     assert all(roof[key] == full[key] for key in full if key != "forces_stream")
     assert math.isclose(r["ib_over_floor_roofline"], r["ib_seconds"] / sum(roof.values()),
                         rel_tol=1e-12)

@@ -21,15 +21,16 @@ scheme. Reported (seconds):
   indices) (:func:`validation.bench._kernels.probe_stream_forces`, ``probe_stream_stencil``):
   the memory floor of every IB phase (``ib_over_floor_all``); what it leaves of the forces and
   stencils is arithmetic.
-* ``forces_arithmetic``: the membrane forces' own arithmetic, the floor memory traffic does not
-  give: the force kernel on the first cells that hold at most 4096 markers (their arrays, about
-  140 bytes per marker, then stay in a 1 MB L2 cache; enough markers that the kernel's launch
-  is a small part of the call), one thread, per marker (``ns_per_marker_in_cache``; beside it the same on
-  all the cells, ``ns_per_marker_all``: equal when the kernel is bound by its arithmetic, not
-  by memory), and scaled to all the membranes' markers over the threads with perfect scaling
+* ``forces_arithmetic``: the membrane forces' own arithmetic, which memory traffic does not
+  bound: the force kernel on the first cells that hold at most 4096 markers (their arrays, about
+  140 bytes per marker, then stay in a 1 MB L2 cache; enough markers that the kernel's launch is
+  a small part of the call), one thread, per marker (``ns_per_marker_in_cache``; beside it the
+  same on all the cells, ``ns_per_marker_all``: equal when the kernel is bound by its arithmetic,
+  not by memory), and scaled to all the membranes' markers over the threads with perfect scaling
   (``seconds``: a lower bound). ``floor_roofline_seconds``: ``floor_all_seconds`` with the
-  forces' stream replaced by the larger of it and that arithmetic (each phase's floor the larger
-  of its memory traffic and, where measured, its arithmetic); ``ib_over_floor_roofline``.
+  forces' stream replaced by ``forces``, the larger of it and that arithmetic (each phase's floor
+  the larger of its memory traffic and, where measured, its arithmetic);
+  ``ib_over_floor_roofline``.
 """
 from __future__ import annotations
 
@@ -227,7 +228,8 @@ def bench_coupled(solver: str = "lbm", threads: int = 0, steps: "int | None" = N
                   lambda: _kernels.probe_stream_stencil(X, Ws), k)}
     arith = _forces_in_cache(sim.cells, nthreads, k)
     record.stop()
-    roof = {**floor, **stream, "forces_stream": max(stream["forces_stream"], arith["seconds"])}
+    roof = {**floor, "forces": max(stream["forces_stream"], arith["seconds"]),
+            "stencil_stream": stream["stencil_stream"]}
     ib = sum(split[p] for p in IB_PHASES)
     return {"case": "coupled", "solver": solver, "precision": str(f.dtype),
             "grid": [g.nx, g.interior.stop - g.interior.start],
