@@ -301,12 +301,18 @@ class OutputWriter:
         n = self.n_frames
         try:
             # the fields first, the time last: a reader in another process (SWMR) that takes
-            # the frames listed in /frames/time never sees a frame whose fields are not written
+            # the frames listed in /frames/time never sees a frame whose fields are not written.
+            # Each field is flushed on its own before /frames/time grows: a file-wide flush
+            # writes the datasets' metadata in an order of HDF5's choosing, and a reader could
+            # then see the new time before the new field (CI saw 94 velocity frames beside 95
+            # times).
             for name in self.fields:
                 fr[name].resize(n + 1, axis=0)
                 fr[name][n] = fields[name]
+                fr[name].flush()
             fr["step"].resize(n + 1, axis=0)
             fr["step"][n] = step
+            fr["step"].flush()
             fr["time"].resize(n + 1, axis=0)
             fr["time"][n] = t
             self.f.flush()
