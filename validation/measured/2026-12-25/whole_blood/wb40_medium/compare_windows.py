@@ -43,8 +43,10 @@ with h5py.File(medium, "r") as M, h5py.File(fine, "r") as F, h5py.File(quick, "r
     print(f"medium runs reached {end:.1f} ms")
     print("window [ms] | membranes medium / fine / quick [um] | centres [um] | "
           "mean velocity [mm/s]")
-    wins = [(0, 0.6), (0, 10), (10, 25), (25, 50), (50, 75), (75, 100), (100, 125), (125, 150),
-            (150, 175), (175, 200), (73.5, 147), (round(end / 2), end + 0.1), (max(end - 25, 0), end + 0.1)]
+    wins = [(0, 0.6), (0, 10), (10, 25), (25, 50), (50, 75), (75, 100)]
+    wins += [(a, a + 25) for a in range(100, 400, 25)]
+    wins += [(73.5, 147), (120, 240), (200, 400), (round(end / 2), end + 0.1),
+             (max(end - 25, 0), end + 0.1)]
     for a, b in wins:
         if a >= end:
             continue
