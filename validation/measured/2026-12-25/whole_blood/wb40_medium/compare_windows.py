@@ -5,7 +5,8 @@ ensemble) and the quick grid with the walls' repulsion (h = 1/2 um, runs 0, 1 of
     python compare_windows.py [MEDIUM.h5]
 
 MEDIUM.h5: a file with ``series/run_000`` and ``series/run_001`` (the medium ensemble's
-``ensemble.h5``, or ``ibframe blood`` of its two runs' HDF5 files: ``blood.h5``, this folder).
+``ensemble.h5``, or ``ibframe blood`` of its two runs' HDF5 files; default ``w150_250/blood.h5``
+here, the runs to 251 ms, whose output is ``compare_windows.txt``).
 Prints, per window of simulated time that the medium runs have reached, the cell-free layer by
 outermost membranes and by cell centres (um; mean over both walls and both runs) and the mean
 velocity (mm/s; mean over both runs), medium / fine / quick.
@@ -18,7 +19,7 @@ import numpy as np
 
 HERE = pathlib.Path(__file__).parent
 DAY = HERE.parents[2] / "2026-12-24" / "whole_blood"
-medium = sys.argv[1] if len(sys.argv) > 1 else HERE / "blood.h5"
+medium = sys.argv[1] if len(sys.argv) > 1 else HERE / "w150_250" / "blood.h5"
 fine = DAY / "wb40_fine_400" / "ensemble.h5"
 quick = DAY / "wb40_rep" / "ensemble.h5"
 
