@@ -633,7 +633,9 @@ def make_parser() -> argparse.ArgumentParser:
         "histogram and near-wall excess with bootstrap intervals, over the later half of the "
         "shortest run (or from --average-from, to --average-to); writes blood.json, blood.h5 (/histogram, "
         "/series), blood.png and blood_series.png.")
-    b.add_argument("runs", nargs="+", metavar="RUN.h5", help="the runs' HDF5 files")
+    b.add_argument("runs", nargs="+", metavar="RUN.h5",
+                   help="the runs' HDF5 files; an earlier ensemble.h5 or blood.h5 adds the runs "
+                   "whose series it kept (each seed once)")
     b.add_argument("--average-from", metavar="TIME",
                    help="start of the averaging window, simulated time, e.g. '200 ms' (default: "
                    "half the shortest run)")

@@ -300,6 +300,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     shows here) and "width_m"} or, with no finished run, the same keys
     empty."""
     from .blood import blood_series, excess_null, near_wall_enrichment, near_wall_excess
+    from .scene import scene_to_json
     t_end = scene.time.duration if t_end is None else float(t_end)
     r_p = _platelet_radius(scene)
     starts = []
@@ -307,7 +308,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     units, rows, frames_used, series = [], [], 0, []
     W = None
     for m in members:
-        s = blood_series(m["h5"])
+        s = m["series"] if "series" in m else blood_series(m["h5"])
         series.append({"index": m["index"], "seed": m["seed"], **{
             k: s[k] for k in ("t", "cfl_membrane_bottom", "cfl_membrane_top",
                               "cfl_centres_bottom", "cfl_centres_top", "platelet_y",
@@ -316,7 +317,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
         W = s["width_m"]
         use = (s["t"] >= t_from - 1e-12) & (s["t"] <= t_end * (1 + 1e-9) + 1e-15)
         frames_used += int(use.sum())
-        row = dict(m)
+        row = {k: v for k, v in m.items() if k != "series"}
         py = s["platelet_y"][use]
         row["platelets"] = int(py.shape[1])
         mine = [py[:, k] for k in range(py.shape[1]) if np.isfinite(py[:, k]).all() and len(py)]
@@ -366,6 +367,7 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     gaps = [v for r in rows for v in r["wall_gap_min_um"] if v is not None]
     out["wall_gap_min_um"] = min(gaps) if gaps else None
     out["h_m"] = float(scene.domain.h)
+    out["scene_json"] = scene_to_json(scene)
     for key in ("cfl_membrane_um", "cfl_centres_um", "cfl_membrane_start_um",
                 "cfl_centres_start_um", "wall_shear_rate_1_s", "mean_velocity_m_s",
                 "mean_velocity_start_m_s"):
@@ -385,6 +387,35 @@ def _platelet_radius(scene) -> float:
     return 0.5 * float(scene.packing.platelet_diameter)
 
 
+SERIES_KEYS = ("t", "cfl_membrane_bottom", "cfl_membrane_top", "cfl_centres_bottom",
+               "cfl_centres_top", "platelet_y", "wall_shear_rate_bottom", "wall_shear_rate_top",
+               "mean_velocity", "wall_gap_bottom", "wall_gap_top")
+"""The per-frame series of one run that an aggregate (``ensemble.h5`` / ``blood.h5``) keeps."""
+
+
+def _aggregate_members(p: Path, f) -> tuple:
+    """The runs kept in an aggregate file's /series (``ensemble.h5`` or ``blood.h5``), each a
+    member carrying its series, and the scene stored with them (None for files written before
+    the scene was stored there)."""
+    from .scene import load_scene
+    summary = json.loads(f.attrs.get("summary", "{}"))
+    width = summary.get("width_m")
+    out = []
+    for name in sorted(f["series"]):
+        g = f["series"][name]
+        missing = [k for k in SERIES_KEYS if k not in g]
+        if missing or width is None:
+            raise IbframeError(f"{str(p)!r}: its /series/{name} lacks {', '.join(missing) or 'width_m'}"
+                               ": not an aggregate of ibframe ensemble or ibframe blood")
+        series = {k: g[k][...] for k in SERIES_KEYS}
+        series.update(width_m=float(width))
+        t = series["t"]
+        out.append({"seed": int(g.attrs["seed"]), "h5": f"{p.resolve()}#/series/{name}",
+                    "t": float(t[-1]) if len(t) else 0.0, "series": series})
+    scene = load_scene(json.loads(f.attrs["scene"])) if "scene" in f.attrs else None
+    return out, scene
+
+
 def pool_runs(paths: list, average_from: "float | None" = None, output=None,
               average_to: "float | None" = None) -> dict:
     """The statistics of :func:`aggregate` for runs written by ``ibframe run`` (or any
@@ -392,6 +423,13 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
     ``average_to`` (default the earliest last frame among the files: a window that ends earlier
     compares runs of different lengths over one span) and t_from ``average_from`` (default
     t_end / 2).
+
+    A file may also be an earlier aggregate (``ensemble.h5`` or ``blood.h5``): each run in its
+    /series joins as a member, with the series it kept (so an ensemble staged over sessions can
+    be pooled with runs added later after the big run files are gone). An aggregate written
+    before it stored its scene needs one run's own file beside it (the scene of the pool: its
+    duration, grid and platelets). Two members with the same seed are refused (a run pooled
+    twice, e.g. an ensemble beside its own run files).
     Written as ``blood.json``, ``blood.h5``, ``blood.png``, ``blood_series.png`` in ``output``
     (default: the first file's folder). Raises IbframeError, naming the file, for a file that is
     missing, not a run's output, or without red cells and walls."""
@@ -399,31 +437,53 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
     from .scene import load_scene
     if not paths:
         raise IbframeError("ibframe blood: give at least one run's HDF5 file")
-    members, scene, ends = [], None, []
-    for i, p in enumerate(paths):
+    members, scene, ends, agg_scene = [], None, [], None
+    seen = {}
+    for p in paths:
         p = Path(p)
         if not p.is_file():
             raise IbframeError(f"{str(p)!r}: no such file")
         try:
             with open_for_reading(p) as f:          # a run still being written too
-                raw = json.loads(f.attrs["scene"])
-                t = f["frames/time"][...]
-                has_cells = "markers" in f
+                if "series" in f and "frames" not in f:
+                    found, sc_agg = _aggregate_members(p, f)
+                    agg_scene = agg_scene or sc_agg
+                    sc, has_cells, t = None, True, None
+                else:
+                    raw = json.loads(f.attrs["scene"])
+                    t = f["frames/time"][...]
+                    has_cells = "markers" in f
+                    found = None
         except (OSError, KeyError, ValueError) as exc:
             why = str(exc).split("(")[0].strip() or type(exc).__name__
             raise IbframeError(f"{str(p)!r}: not a run's output file ({why})") from None
-        sc = load_scene(raw)
-        if not has_cells or sc.domain.y_boundary != "walls":
-            raise IbframeError(f"{str(p)!r}: a run without cells or without walls has no "
-                               "cell-free layer or platelet profile")
-        if scene is not None and abs(sc.domain.width - scene.domain.width) > 1e-9 * scene.domain.width:
-            raise IbframeError(f"{str(p)!r}: its channel is {sc.domain.width * 1e6:.4g} um wide, "
-                               f"the first run's {scene.domain.width * 1e6:.4g} um: pool runs of "
-                               "one channel")
-        scene = scene or sc
-        ends.append(float(t[-1]) if len(t) else 0.0)
-        members.append({"index": i, "seed": int(sc.seed), "h5": str(p.resolve()),
-                        "t": ends[-1]})
+        if found is None:
+            sc = load_scene(raw)
+            if not has_cells or sc.domain.y_boundary != "walls":
+                raise IbframeError(f"{str(p)!r}: a run without cells or without walls has no "
+                                   "cell-free layer or platelet profile")
+            found = [{"seed": int(sc.seed), "h5": str(p.resolve()),
+                      "t": float(t[-1]) if len(t) else 0.0, "width": sc.domain.width}]
+            scene = scene or sc
+        for m in found:
+            w = m.pop("width", None) or m["series"]["width_m"]
+            ref = scene or agg_scene
+            if ref is not None and abs(w - ref.domain.width) > 1e-9 * ref.domain.width:
+                raise IbframeError(f"{str(p)!r}: its channel is {w * 1e6:.4g} um wide, "
+                                   f"the first run's {ref.domain.width * 1e6:.4g} um: pool runs "
+                                   "of one channel")
+            if m["seed"] in seen:
+                raise IbframeError(f"{m['h5']!r}: seed {m['seed']} is already pooled from "
+                                   f"{seen[m['seed']]!r}: each realisation once (an aggregate "
+                                   "already holds its runs' series)")
+            seen[m["seed"]] = m["h5"]
+            m["index"] = len(members)
+            ends.append(m["t"])
+            members.append(m)
+    scene = scene or agg_scene
+    if scene is None:
+        raise IbframeError(f"{str(paths[0])!r}: this aggregate does not store its scene (written "
+                           "before 2026-12-25): give one run's own HDF5 file beside it")
     t_end = min(ends)
     if average_to is not None:
         if not 0 < average_to <= t_end * (1 + 1e-9):
@@ -436,7 +496,7 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
     result = aggregate(members, scene, average_from, t_end=t_end)
     out = Path(output) if output is not None else Path(paths[0]).resolve().parent
     out.mkdir(parents=True, exist_ok=True)
-    result.update(runs=len(paths), finished=len(paths), failed=[], output=str(out.resolve()))
+    result.update(runs=len(members), finished=len(members), failed=[], output=str(out.resolve()))
     write_aggregate(result, out, prefix="blood")
     return result
 
@@ -451,7 +511,8 @@ def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
     out = Path(out)
     paths = {"json": out / f"{prefix}.json"}
     series = result.get("series") or []
-    _write_json(paths["json"], {k: v for k, v in result.items() if k != "series"})
+    _write_json(paths["json"], {k: v for k, v in result.items()
+                                if k not in ("series", "scene_json")})
     ex = result.get("excess")
     if ex is None and not series:
         return paths
@@ -470,8 +531,10 @@ def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
             g.attrs["peak_distance_ci_m"] = np.asarray(ex["peak_distance_ci_m"], dtype=float)
         f.attrs["runs_finished"] = result.get("finished", len(result["members"]))
         f.attrs["window_s"] = np.asarray(result["window_s"])
-        f.attrs["summary"] = json.dumps({k: v for k, v in result.items() if k != "series"},
-                                        default=float)
+        f.attrs["summary"] = json.dumps({k: v for k, v in result.items()
+                                         if k not in ("series", "scene_json")}, default=float)
+        if result.get("scene_json"):
+            f.attrs["scene"] = result["scene_json"]     # so that this file can be pooled again
         for r in series:
             g = f.create_group(f"series/run_{r['index']:03d}")
             g.attrs["seed"] = r["seed"]

@@ -138,6 +138,32 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
     assert b["excess"]["excess_ratio"] == pytest.approx(r["excess"]["excess_ratio"], rel=1e-12)
     assert b["cfl_membrane_um"]["mean"] == pytest.approx(r["cfl_membrane_um"]["mean"], rel=1e-12)
     assert (tmp_path / "bl" / "blood_series.png").stat().st_size > 1000
+    # an aggregate pooled again: blood.h5 of runs 0-1 (its scene attribute removed, as in files
+    # written before it was stored) beside run 2's own file gives the three files' pool exactly;
+    # the ensemble's own ensemble.h5 (which stores its scene) alone gives it too; an aggregate
+    # beside a run it already holds, and an old aggregate with no run file, are refused
+    en.pool_runs(files[:2], output=tmp_path / "bl01")
+    with h5py.File(tmp_path / "bl01" / "blood.h5", "a") as f:
+        assert "scene" in f.attrs
+        del f.attrs["scene"]
+    again = en.pool_runs([str(tmp_path / "bl01" / "blood.h5"), files[2]],
+                         output=tmp_path / "bl012")
+    ens_only = en.pool_runs([str(out / "ensemble.h5")], output=tmp_path / "blens")
+    for res in (again, ens_only):
+        assert res["platelets_pooled"] == 9 and res["finished"] == 3
+        assert [m["seed"] for m in res["members"]] == [5, 6, 7]
+        assert res["window_s"] == pytest.approx(b["window_s"], rel=1e-12)
+        assert res["excess"]["excess_ratio"] == pytest.approx(b["excess"]["excess_ratio"],
+                                                              rel=1e-12)
+        assert res["excess"]["excess_ratio_ci"] == pytest.approx(
+            b["excess"]["excess_ratio_ci"], rel=1e-12)
+        for k in ("cfl_membrane_um", "cfl_centres_um", "mean_velocity_m_s",
+                  "wall_shear_rate_1_s"):
+            assert res[k]["mean"] == pytest.approx(b[k]["mean"], rel=1e-12), k
+        assert res["enrichment"]["ratio"] == pytest.approx(b["enrichment"]["ratio"], rel=1e-12)
+        assert res["wall_gap_min_um"] == pytest.approx(b["wall_gap_min_um"], rel=1e-12)
+    assert main(["blood", str(out / "ensemble.h5"), files[0]]) == 2
+    assert main(["blood", str(tmp_path / "bl01" / "blood.h5")]) == 2
     # a shorter run beside a longer one: the window ends at the shorter's end, and no frame of
     # the longer run after it is pooled (frames at 1e-6 and 2e-6 s of each: 4 frames)
     ov = en.member_overrides(['time.duration="2e-6 s"'], 8, 1, None)
