@@ -405,8 +405,9 @@ def _aggregate_members(p: Path, f) -> tuple:
         g = f["series"][name]
         missing = [k for k in SERIES_KEYS if k not in g]
         if missing or width is None:
-            raise IbframeError(f"{str(p)!r}: its /series/{name} lacks {', '.join(missing) or 'width_m'}"
-                               ": not an aggregate of ibframe ensemble or ibframe blood")
+            lacks = ", ".join(missing) or "width_m"
+            raise IbframeError(f"{str(p)!r}: its /series/{name} lacks {lacks}: not an "
+                               "aggregate of ibframe ensemble or ibframe blood")
         series = {k: g[k][...] for k in SERIES_KEYS}
         series.update(width_m=float(width))
         t = series["t"]
