@@ -62,7 +62,8 @@ def scheduler():
         yield cluster.scheduler_address
 
 
-def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, scheduler):
+def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, scheduler,
+                                                               capsys):
     """Three runs (seeds 5, 6, 7) on an existing scheduler: three files whose first-frame
     platelet positions differ; 9 platelets pooled; the pooled excess and its interval equal
     near_wall_excess of the files' platelets over the later half (to round-off: same bootstrap
@@ -162,8 +163,11 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
             assert res[k]["mean"] == pytest.approx(b[k]["mean"], rel=1e-12), k
         assert res["enrichment"]["ratio"] == pytest.approx(b["enrichment"]["ratio"], rel=1e-12)
         assert res["wall_gap_min_um"] == pytest.approx(b["wall_gap_min_um"], rel=1e-12)
+    capsys.readouterr()
     assert main(["blood", str(out / "ensemble.h5"), files[0]]) == 2
+    assert "seed 5 is already pooled from" in capsys.readouterr().err
     assert main(["blood", str(tmp_path / "bl01" / "blood.h5")]) == 2
+    assert "does not store its scene" in capsys.readouterr().err
     # a shorter run beside a longer one: the window ends at the shorter's end, and no frame of
     # the longer run after it is pooled (frames at 1e-6 and 2e-6 s of each: 4 frames)
     ov = en.member_overrides(['time.duration="2e-6 s"'], 8, 1, None)
