@@ -388,32 +388,48 @@ def _platelet_radius(scene) -> float:
 
 
 SERIES_KEYS = ("t", "cfl_membrane_bottom", "cfl_membrane_top", "cfl_centres_bottom",
-               "cfl_centres_top", "platelet_y", "wall_shear_rate_bottom", "wall_shear_rate_top",
-               "mean_velocity", "wall_gap_bottom", "wall_gap_top")
-"""The per-frame series of one run that an aggregate (``ensemble.h5`` / ``blood.h5``) keeps."""
+               "cfl_centres_top", "platelet_y")
+"""The per-frame series of one run that every aggregate (``ensemble.h5`` / ``blood.h5``) keeps."""
+SERIES_LATER = ("wall_shear_rate_bottom", "wall_shear_rate_top", "mean_velocity",
+                "wall_gap_bottom", "wall_gap_top")
+"""Series that aggregates keep since they were added (2026-12-18 to 12-24): NaN when absent."""
 
 
 def _aggregate_members(p: Path, f) -> tuple:
     """The runs kept in an aggregate file's /series (``ensemble.h5`` or ``blood.h5``), each a
-    member carrying its series, and the scene stored with them (None for files written before
-    the scene was stored there)."""
+    member carrying its series, its channel width [m] and grid spacing [m] (None where the
+    summary lacks it), and the scene stored with them (None for files written before the scene
+    was stored there). Raises IbframeError naming the file for an aggregate it cannot read."""
     from .scene import load_scene
-    summary = json.loads(f.attrs.get("summary", "{}"))
-    width = summary.get("width_m")
-    out = []
-    for name in sorted(f["series"]):
-        g = f["series"][name]
-        missing = [k for k in SERIES_KEYS if k not in g]
-        if missing or width is None:
-            lacks = ", ".join(missing) or "width_m"
-            raise IbframeError(f"{str(p)!r}: its /series/{name} lacks {lacks}: not an "
-                               "aggregate of ibframe ensemble or ibframe blood")
-        series = {k: g[k][...] for k in SERIES_KEYS}
-        series.update(width_m=float(width))
-        t = series["t"]
-        out.append({"seed": int(g.attrs["seed"]), "h5": f"{p.resolve()}#/series/{name}",
-                    "t": float(t[-1]) if len(t) else 0.0, "series": series})
-    scene = load_scene(json.loads(f.attrs["scene"])) if "scene" in f.attrs else None
+    where = f"{str(p)!r}: an aggregate (ensemble.h5 / blood.h5)"
+    try:
+        summary = json.loads(f.attrs.get("summary", "{}"))
+        width, h = summary.get("width_m"), summary.get("h_m")
+        if width is None:
+            raise IbframeError(f"{where} whose summary attribute lacks width_m")
+        out = []
+        for name in sorted(f["series"]):
+            g = f["series"][name]
+            missing = [k for k in SERIES_KEYS if k not in g]
+            missing += [] if "seed" in g.attrs else ["its seed"]
+            if missing:
+                raise IbframeError(f"{where} whose /series/{name} lacks {', '.join(missing)}")
+            series = {k: g[k][...] for k in SERIES_KEYS}
+            t = series["t"]
+            for k in SERIES_LATER:          # written by an older ibframe: not measured then
+                series[k] = g[k][...] if k in g else np.full(len(t), np.nan)
+            series.update(width_m=float(width))
+            out.append({"seed": int(g.attrs["seed"]), "h5": f"{p.resolve()}#/series/{name}",
+                        "t": float(t[-1]) if len(t) else 0.0, "series": series,
+                        "width": float(width), "h": None if h is None else float(h)})
+        if not out:
+            raise IbframeError(f"{where} that holds no run's series")
+        scene = load_scene(json.loads(f.attrs["scene"])) if "scene" in f.attrs else None
+    except IbframeError:
+        raise
+    except Exception as exc:        # a damaged or hand-edited aggregate: say which and why
+        raise IbframeError(f"{where} that cannot be read ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
     return out, scene
 
 
@@ -427,10 +443,13 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
 
     A file may also be an earlier aggregate (``ensemble.h5`` or ``blood.h5``): each run in its
     /series joins as a member, with the series it kept (so an ensemble staged over sessions can
-    be pooled with runs added later after the big run files are gone). An aggregate written
-    before it stored its scene needs one run's own file beside it (the scene of the pool: its
-    duration, grid and platelets). Two members with the same seed are refused (a run pooled
-    twice, e.g. an ensemble beside its own run files).
+    be pooled with runs added later after the big run files are gone). The pool's scene (its
+    duration, grid and platelets) is the first run file's, else the first aggregate's stored
+    one; an aggregate written before it stored its scene needs one run's own file beside it.
+    Every member must share the first one's channel width and grid spacing (an older aggregate
+    tells its grid spacing only when its summary has ``h_m``; what else differs between scenes,
+    e.g. the hematocrit, is not checked), and two members with the same seed are refused (a run pooled twice, e.g. an ensemble beside its own run
+    files).
     Written as ``blood.json``, ``blood.h5``, ``blood.png``, ``blood_series.png`` in ``output``
     (default: the first file's folder). Raises IbframeError, naming the file, for a file that is
     missing, not a run's output, or without red cells and walls."""
@@ -438,23 +457,21 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
     from .scene import load_scene
     if not paths:
         raise IbframeError("ibframe blood: give at least one run's HDF5 file")
-    members, scene, ends, agg_scene = [], None, [], None
-    seen = {}
+    members, scene, agg_scene, seen = [], None, None, {}
     for p in paths:
         p = Path(p)
         if not p.is_file():
             raise IbframeError(f"{str(p)!r}: no such file")
+        found = None
         try:
             with open_for_reading(p) as f:          # a run still being written too
                 if "series" in f and "frames" not in f:
                     found, sc_agg = _aggregate_members(p, f)
                     agg_scene = agg_scene or sc_agg
-                    sc, has_cells, t = None, True, None
                 else:
                     raw = json.loads(f.attrs["scene"])
                     t = f["frames/time"][...]
                     has_cells = "markers" in f
-                    found = None
         except (OSError, KeyError, ValueError) as exc:
             why = str(exc).split("(")[0].strip() or type(exc).__name__
             raise IbframeError(f"{str(p)!r}: not a run's output file ({why})") from None
@@ -464,27 +481,40 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
                 raise IbframeError(f"{str(p)!r}: a run without cells or without walls has no "
                                    "cell-free layer or platelet profile")
             found = [{"seed": int(sc.seed), "h5": str(p.resolve()),
-                      "t": float(t[-1]) if len(t) else 0.0, "width": sc.domain.width}]
+                      "t": float(t[-1]) if len(t) else 0.0, "width": float(sc.domain.width),
+                      "h": float(sc.domain.h), "run_file": True}]
             scene = scene or sc
         for m in found:
-            w = m.pop("width", None) or m["series"]["width_m"]
-            ref = scene or agg_scene
-            if ref is not None and abs(w - ref.domain.width) > 1e-9 * ref.domain.width:
-                raise IbframeError(f"{str(p)!r}: its channel is {w * 1e6:.4g} um wide, "
-                                   f"the first run's {ref.domain.width * 1e6:.4g} um: pool runs "
-                                   "of one channel")
+            for key, what in (("width", "its channel is {:.4g} um wide"),
+                              ("h", "its grid spacing is {:.4g} um")):
+                ref = next((r for r in members if r[key] is not None), None)
+                if m[key] is not None and ref is not None and \
+                        abs(m[key] - ref[key]) > 1e-9 * ref[key]:
+                    raise IbframeError(f"{m['h5']!r}: " + what.format(m[key] * 1e6) +
+                                       f", that of {ref['h5']!r} {ref[key] * 1e6:.4g} um: "
+                                       "pool runs of one channel and one grid")
             if m["seed"] in seen:
+                both_files = m.get("run_file") and seen[m["seed"]][1]
                 raise IbframeError(f"{m['h5']!r}: seed {m['seed']} is already pooled from "
-                                   f"{seen[m['seed']]!r}: each realisation once (an aggregate "
-                                   "already holds its runs' series)")
-            seen[m["seed"]] = m["h5"]
-            m["index"] = len(members)
-            ends.append(m["t"])
+                                   f"{seen[m['seed']][0]!r}: each realisation once" +
+                                   ("" if both_files else
+                                    " (an aggregate already holds its runs' series)"))
+            seen[m["seed"]] = (m["h5"], bool(m.get("run_file")))
             members.append(m)
     scene = scene or agg_scene
     if scene is None:
         raise IbframeError(f"{str(paths[0])!r}: this aggregate does not store its scene (written "
                            "before 2026-12-25): give one run's own HDF5 file beside it")
+    for m in members:
+        if m["h"] is not None and abs(m["h"] - scene.domain.h) > 1e-9 * scene.domain.h:
+            raise IbframeError(f"{m['h5']!r}: its grid spacing is {m['h'] * 1e6:.4g} um, the "
+                               f"pool's scene's {scene.domain.h * 1e6:.4g} um: pool runs of one "
+                               "grid")
+    for i, m in enumerate(members):
+        m["index"] = i
+        for k in ("width", "h", "run_file"):
+            m.pop(k, None)
+    ends = [m["t"] for m in members]
     t_end = min(ends)
     if average_to is not None:
         if not 0 < average_to <= t_end * (1 + 1e-9):

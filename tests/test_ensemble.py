@@ -168,6 +168,38 @@ def test_runs_differ_and_the_pool_equals_the_files_statistics(scene, tmp_path, s
     assert "seed 5 is already pooled from" in capsys.readouterr().err
     assert main(["blood", str(tmp_path / "bl01" / "blood.h5")]) == 2
     assert "does not store its scene" in capsys.readouterr().err
+    # an aggregate of another channel width is refused whichever comes first; one with no
+    # series is refused; one from before the wall gap was kept pools with that series NaN
+    import shutil
+    for name, edit in (("wide", "width"), ("empty", "empty"), ("old", "old")):
+        q = tmp_path / f"{name}.h5"
+        shutil.copy(tmp_path / "bl01" / "blood.h5", q)
+        with h5py.File(q, "a") as f:
+            if edit == "width":
+                summ = json.loads(f.attrs["summary"])
+                summ["width_m"] = 30e-6
+                f.attrs["summary"] = json.dumps(summ)
+            elif edit == "empty":
+                del f["series/run_000"], f["series/run_001"]
+            else:
+                for r in ("run_000", "run_001"):
+                    del f[f"series/{r}/wall_gap_bottom"], f[f"series/{r}/wall_gap_top"]
+        if edit == "width":
+            for order in ([str(q), files[2]], [files[2], str(q)]):
+                assert main(["blood", *order, "--output", str(tmp_path / "x")]) == 2
+                assert "its channel is" in capsys.readouterr().err
+        elif edit == "empty":
+            assert main(["blood", str(q), files[2], "--output", str(tmp_path / "x")]) == 2
+            assert "holds no run's series" in capsys.readouterr().err
+        else:
+            old = en.pool_runs([str(q), files[2]], output=tmp_path / "x")
+            assert old["excess"]["excess_ratio"] == pytest.approx(b["excess"]["excess_ratio"],
+                                                                  rel=1e-12)
+            s2 = blood_series(files[2])
+            use = s2["t"] >= 2e-6 - 1e-12
+            assert old["wall_gap_min_um"] == pytest.approx(
+                min(s2["wall_gap_bottom"][use].min(), s2["wall_gap_top"][use].min()) * 1e6,
+                rel=1e-12)
     # a shorter run beside a longer one: the window ends at the shorter's end, and no frame of
     # the longer run after it is pooled (frames at 1e-6 and 2e-6 s of each: 4 frames)
     ov = en.member_overrides(['time.duration="2e-6 s"'], 8, 1, None)
