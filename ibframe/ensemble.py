@@ -309,11 +309,8 @@ def aggregate(members: list, scene, average_from: "float | None" = None, bins: i
     W = None
     for m in members:
         s = m["series"] if "series" in m else blood_series(m["h5"])
-        series.append({"index": m["index"], "seed": m["seed"], **{
-            k: s[k] for k in ("t", "cfl_membrane_bottom", "cfl_membrane_top",
-                              "cfl_centres_bottom", "cfl_centres_top", "platelet_y",
-                              "wall_shear_rate_bottom", "wall_shear_rate_top",
-                              "mean_velocity", "wall_gap_bottom", "wall_gap_top")}})
+        series.append({"index": m["index"], "seed": m["seed"],
+                       **{k: s[k] for k in SERIES_KEYS + SERIES_LATER}})
         W = s["width_m"]
         use = (s["t"] >= t_from - 1e-12) & (s["t"] <= t_end * (1 + 1e-9) + 1e-15)
         frames_used += int(use.sum())
@@ -448,8 +445,8 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
     one; an aggregate written before it stored its scene needs one run's own file beside it.
     Every member must share the first one's channel width and grid spacing (an older aggregate
     tells its grid spacing only when its summary has ``h_m``; what else differs between scenes,
-    e.g. the hematocrit, is not checked), and two members with the same seed are refused (a run pooled twice, e.g. an ensemble beside its own run
-    files).
+    e.g. the hematocrit, is not checked), and two members with the same seed are refused (a
+    run pooled twice, e.g. an ensemble beside its own run files).
     Written as ``blood.json``, ``blood.h5``, ``blood.png``, ``blood_series.png`` in ``output``
     (default: the first file's folder). Raises IbframeError, naming the file, for a file that is
     missing, not a run's output, or without red cells and walls."""
@@ -505,11 +502,6 @@ def pool_runs(paths: list, average_from: "float | None" = None, output=None,
     if scene is None:
         raise IbframeError(f"{str(paths[0])!r}: this aggregate does not store its scene (written "
                            "before 2026-12-25): give one run's own HDF5 file beside it")
-    for m in members:
-        if m["h"] is not None and abs(m["h"] - scene.domain.h) > 1e-9 * scene.domain.h:
-            raise IbframeError(f"{m['h5']!r}: its grid spacing is {m['h'] * 1e6:.4g} um, the "
-                               f"pool's scene's {scene.domain.h * 1e6:.4g} um: pool runs of one "
-                               "grid")
     for i, m in enumerate(members):
         m["index"] = i
         for k in ("width", "h", "run_file"):
@@ -542,8 +534,8 @@ def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
     out = Path(out)
     paths = {"json": out / f"{prefix}.json"}
     series = result.get("series") or []
-    _write_json(paths["json"], {k: v for k, v in result.items()
-                                if k not in ("series", "scene_json")})
+    plain = {k: v for k, v in result.items() if k not in ("series", "scene_json")}
+    _write_json(paths["json"], plain)
     ex = result.get("excess")
     if ex is None and not series:
         return paths
@@ -562,8 +554,7 @@ def write_aggregate(result: dict, out: Path, prefix: str = "ensemble") -> dict:
             g.attrs["peak_distance_ci_m"] = np.asarray(ex["peak_distance_ci_m"], dtype=float)
         f.attrs["runs_finished"] = result.get("finished", len(result["members"]))
         f.attrs["window_s"] = np.asarray(result["window_s"])
-        f.attrs["summary"] = json.dumps({k: v for k, v in result.items()
-                                         if k not in ("series", "scene_json")}, default=float)
+        f.attrs["summary"] = json.dumps(plain, default=float)
         if result.get("scene_json"):
             f.attrs["scene"] = result["scene_json"]     # so that this file can be pooled again
         for r in series:
