@@ -201,6 +201,13 @@ class FluidSolver(abc.ABC):
         structures turn it into a dt (:meth:`ibframe.structure.Structure.stable_dt`)."""
         return None
 
+    def wall_traction_capacity(self) -> "tuple[float, str] | None":
+        """(the largest traction [Pa] a membrane may press on the fluid before the solver's own
+        guard stops the run, how that figure is set, naming the scene key), or None where the
+        solver has no such bound (an incompressible one). The model checks a contact force's
+        traction at the start against it (e.g. ``ib.wall_repulsion_range``)."""
+        return None
+
     def dt_limits(self) -> "list[tuple[float, str]]":
         """The solver's own estimated stability limits on dt beside the membranes' (e.g. the
         FFT solver's tethered walls): [(largest stable dt [s], what sets it, naming the scene

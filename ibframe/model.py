@@ -85,7 +85,8 @@ class Model:
         if scene.cells:
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h, walls, ny_ * g.h)
             self.structures.add([self.cells])
-            self.warnings += self._membrane_dt_warnings() + self.cells.warnings()
+            self.warnings += (self._membrane_dt_warnings() + self.cells.warnings()
+                              + self._wall_push_warnings())
         # solvers on a periodic box ask for walls made of tethered IB points (built here, through
         # the registry, so the core never imports the structures package)
         wall_specs = self.solver.wall_markers()
@@ -221,6 +222,25 @@ class Model:
         return [f"time.dt = {self.solver.dt:.3g} s exceeds the estimated explicit-IB limit of "
                 f"{who}, {dt_max:.3g} s, by {self.solver.dt / dt_max:.2g}x: expect "
                 "the run to blow up; reduce time.dt (or the membrane moduli)"]
+
+    def _wall_push_warnings(self) -> list[str]:
+        """The walls' repulsion at the start against the largest traction the solver carries
+        (:meth:`ibframe.fluid.FluidSolver.wall_traction_capacity`): a cell packed inside the
+        repulsion's range is pushed off at once, and on a weakly compressible fluid that push
+        can stop the run at its first guard."""
+        push = getattr(self.cells, "wall_push", None)
+        cap = self.solver.wall_traction_capacity()
+        got = push(self.cells.initial_positions()) if push is not None else None
+        if cap is None or got is None or got[0] <= cap[0]:
+            return []
+        (T, i, d), (T_max, how) = got, cap
+        ib = self.scene.ib
+        return [f"ib.wall_repulsion_range = {ib.wall_repulsion_range * 1e6:.3g} um: the walls "
+                f"push {self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall at the start, with "
+                f"{T:.3g} Pa, beyond the {T_max:.3g} Pa {how}: expect the density guard to stop "
+                f"the run; reduce time.dt below {self.solver.dt * math.sqrt(T_max / T):.3g} s or "
+                f"ib.wall_repulsion_stiffness below "
+                f"{ib.wall_repulsion_stiffness * T_max / T:.3g} N/m^3, or the range"]
 
     # -- diagnostics -----------------------------------------------------------------------
     def profile(self):

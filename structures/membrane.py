@@ -243,6 +243,20 @@ class MembraneSet(Structure):
     def n_markers(self) -> int:
         return int(self.offsets[-1])
 
+    def wall_push(self, X: np.ndarray) -> "tuple[float, int, float] | None":
+        """(the walls' largest repulsion traction kappa (d0 - d) [Pa] on any marker of X (N, 2)
+        [m], the cell it acts on, that marker's distance d [m] from its wall), or None without
+        the repulsion or with every marker beyond its range d0 (``_kernels.wall_repulsion``)."""
+        if self.wall_repulsion is None or not len(X):
+            return None
+        d0, kappa, width = self.wall_repulsion
+        d = np.minimum(X[:, 1], width - X[:, 1])
+        k = int(np.argmin(d))
+        if not d[k] < d0:
+            return None
+        i = int(np.searchsorted(self.offsets, k, side="right") - 1)
+        return kappa * (d0 - float(d[k])), i, float(d[k])
+
     def cell_slice(self, i: int) -> slice:
         return slice(self.offsets[i], self.offsets[i + 1])
 

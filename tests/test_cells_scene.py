@@ -1,5 +1,6 @@
 """Cells in scenes: bad set-ups are one-line errors naming the cell; blow-ups stop the run."""
 import math
+import warnings
 
 import h5py
 import numpy as np
@@ -293,3 +294,35 @@ def test_wall_repulsion_pushes_a_cell_off_the_wall_on_every_solver(solver):
         speeds[d0] = (c.diagnostics(sim.structures.X[:c.n_markers])["centroid"][0, 1] - y0) / 1e-6
     assert speeds["1 um"] > 0
     assert abs(speeds["0 um"]) < 0.05 * speeds["1 um"], speeds
+
+
+def test_wall_push_beyond_the_lattice_is_warned_and_the_warning_predicts_the_density():
+    """A platelet 0.25 um off the bottom wall with a 1 um repulsion (traction kappa x 0.75 um
+    = 1500 Pa at the start) on the LBM, in fluid at rest, at two dts: at 2e-8 s the lattice
+    (rho c_s^2 = 2.1e5 Pa) carries it and no warning is given; at 2e-7 s (2.1e3 Pa) it does not,
+    and the warning names the key, the cell, the traction and a dt below which it would. The
+    warning's estimate, deviation = 0.5 T / (rho c_s^2), is checked against the density
+    deviation the run raises in its first 20 steps (within 0.3-0.7 of T / (rho c_s^2); measured
+    0.45 and 0.38)."""
+    plt = PLT | {"center": ["10 um", "1.25 um"]}
+    base = scene([plt], flow={"top_wall_velocity": "0 m/s", "bottom_wall_velocity": "0 m/s"},
+                 ib={"wall_repulsion_range": "1 um"})
+    for dt, warned in (("2e-8 s", False), ("2e-7 s", True)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sim = ibframe.build(ibframe.load_scene(merged(base, time={"dt": dt})))
+        T, i, d = sim.cells.wall_push(sim.cells.initial_positions())
+        assert d == pytest.approx(0.25e-6, abs=0.02e-6) and T == pytest.approx(2e9 * (1e-6 - d))
+        w = [m for m in sim.warnings if m.startswith("ib.wall_repulsion_range = 1 um")]
+        assert len(w) == int(warned), sim.warnings
+        pc = 1000.0 * (0.5e-6 / sim.model.dt) ** 2 / 3
+        peak = 0.0
+        for _ in range(20):
+            sim.model.step(1)
+            peak = max(peak, sim.solver.density_variation())
+        assert 0.3 < peak / (T / pc) < 0.7, (dt, peak, T / pc)
+        if warned:
+            msg = w[0]
+            assert "cells[0] (platelet)" in msg and f"{T:.3g} Pa" in msg and "\n" not in msg
+            dt_ok = float(msg.split("reduce time.dt below ")[1].split(" s")[0])
+            assert dt_ok == pytest.approx(sim.model.dt * math.sqrt(0.05 * 2 * pc / T), rel=1e-2)

@@ -449,6 +449,24 @@ class LBMSolver(FluidSolver):
     def implicit_dt_measured(self) -> "float | None":
         return IMPLICIT_DT_MEASURED
 
+    #: measured: the density deviation a traction T on the membranes raises in the lattice is
+    #: 0.52-0.53 x T / (rho c_s^2) on the quick 20 % scene (walls' repulsion 1 um, dt 2e-8 to
+    #: 1.1e-7 s; 2026-12-25, README "The seed's red cell at 20 %"), 0.38-0.45 for one platelet
+    #: (tests/test_cells_scene.py)
+    TRACTION_DENSITY_RATIO = 0.5
+
+    def wall_traction_capacity(self) -> "tuple[float, str]":
+        """The lattice is weakly compressible: a pressure p moves its density by p / (rho c_s^2),
+        c_s = h / (sqrt(3) dt) (Crowl & Fogelson 2010, after eq. 6), so a traction T raises a
+        density deviation of about :attr:`TRACTION_DENSITY_RATIO` T / (rho c_s^2); the guard
+        stops the run above lbm.max_density_deviation."""
+        cfg, u = self.config, self.config.units
+        pc = u.rho0 * (u.h / u.dt) ** 2 / 3.0
+        cap = cfg.max_density_deviation * pc / self.TRACTION_DENSITY_RATIO
+        return cap, (f"the LBM carries within lbm.max_density_deviation = "
+                     f"{cfg.max_density_deviation:g} at this dt ({cfg.max_density_deviation:g} x "
+                     f"rho c_s^2 / {self.TRACTION_DENSITY_RATIO:g}, rho c_s^2 = {pc:.3g} Pa)")
+
     def dt_limits(self) -> "list[tuple[float, str]]":
         cfg, u = self.config, self.config.units
         ma = u.mach(cfg.u_max)
