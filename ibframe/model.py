@@ -188,7 +188,8 @@ class Model:
         (the body or part that sets it), ``kind`` ('estimate': above it the run is expected to
         blow up; 'lower bound': the implicit step's largest measured-stable dt, beyond which
         nothing was measured) and ``exceeded`` (time.dt above it). From
-        :meth:`membrane_dt_limit` and the solver's :meth:`~ibframe.fluid.FluidSolver.dt_limits`."""
+        :meth:`membrane_dt_limit`, the solver's :meth:`~ibframe.fluid.FluidSolver.dt_limits` and
+        the walls' push at the start (:meth:`_wall_push_limit`)."""
         from .stepping import needs_linear_fluid
         out = []
         lim = self.membrane_dt_limit()
@@ -198,6 +199,9 @@ class Model:
                                  else "estimate")})
         for dt, what in self.solver.dt_limits():
             out.append({"dt_s": float(dt), "what": what, "kind": "estimate"})
+        push = self._wall_push_limit() if self.cells is not None else None
+        if push is not None:
+            out.append({"dt_s": float(push[0]), "what": push[1], "kind": "estimate"})
         for d in out:
             d["exceeded"] = bool(self.solver.dt > d["dt_s"])
         return sorted(out, key=lambda d: d["dt_s"])
@@ -223,24 +227,38 @@ class Model:
                 f"{who}, {dt_max:.3g} s, by {self.solver.dt / dt_max:.2g}x: expect "
                 "the run to blow up; reduce time.dt (or the membrane moduli)"]
 
-    def _wall_push_warnings(self) -> list[str]:
+    def _wall_push_limit(self) -> "tuple[float, str, str] | None":
         """The walls' repulsion at the start against the largest traction the solver carries
         (:meth:`ibframe.fluid.FluidSolver.wall_traction_capacity`): a cell packed inside the
         repulsion's range is pushed off at once, and on a weakly compressible fluid that push
-        can stop the run at its first guard."""
+        can stop the run at its first guard. (the largest dt [s] at which the solver carries
+        the push, what sets it, the one-line warning when time.dt is above it) or None (no
+        repulsion, no cell inside its range, or a solver without such a bound). The capacity
+        goes as 1 / dt^2 (the LBM's rho c_s^2), so the dt that carries a push T is
+        dt sqrt(T_max / T)."""
         push = getattr(self.cells, "wall_push", None)
         cap = self.solver.wall_traction_capacity()
         got = push(self.cells.initial_positions()) if push is not None else None
-        if cap is None or got is None or got[0] <= cap[0]:
-            return []
+        if cap is None or got is None:
+            return None
         (T, i, d), (T_max, how) = got, cap
-        ib = self.scene.ib
-        return [f"ib.wall_repulsion_range = {ib.wall_repulsion_range * 1e6:.3g} um: the walls "
-                f"push {self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall at the start, with "
-                f"{T:.3g} Pa, beyond the {T_max:.3g} Pa {how}: expect the density guard to stop "
-                f"the run; reduce time.dt below {self.solver.dt * math.sqrt(T_max / T):.3g} s or "
-                f"ib.wall_repulsion_stiffness below "
-                f"{ib.wall_repulsion_stiffness * T_max / T:.3g} N/m^3, or the range"]
+        ib, dt = self.scene.ib, self.solver.dt
+        dt_max = dt * math.sqrt(T_max / T)
+        what = (f"the walls' push at the start (ib.wall_repulsion_range = "
+                f"{ib.wall_repulsion_range * 1e6:.3g} um: {T:.3g} Pa on "
+                f"{self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall) on the "
+                f"{self.solver.name}'s lattice")
+        warning = (f"ib.wall_repulsion_range = {ib.wall_repulsion_range * 1e6:.3g} um: the walls "
+                   f"push {self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall at the start, "
+                   f"with {T:.3g} Pa, beyond the {T_max:.3g} Pa {how}: expect the density guard "
+                   f"to stop the run; reduce time.dt below {dt_max:.3g} s or "
+                   f"ib.wall_repulsion_stiffness below "
+                   f"{ib.wall_repulsion_stiffness * T_max / T:.3g} N/m^3, or the range")
+        return dt_max, what, warning
+
+    def _wall_push_warnings(self) -> list[str]:
+        lim = self._wall_push_limit()
+        return [lim[2]] if lim is not None and self.solver.dt > lim[0] else []
 
     # -- diagnostics -----------------------------------------------------------------------
     def profile(self):

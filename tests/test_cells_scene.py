@@ -300,7 +300,8 @@ def test_wall_push_beyond_the_lattice_is_warned_and_the_warning_predicts_the_den
     """A platelet 0.25 um off the bottom wall with a 1 um repulsion (traction kappa x 0.75 um
     = 1500 Pa at the start) on the LBM, in fluid at rest, at two dts: at 2e-8 s the lattice
     (rho c_s^2 = 2.1e5 Pa) carries it and no warning is given; at 2e-7 s (2.1e3 Pa) it does not,
-    and the warning names the key, the cell, the traction and a dt below which it would. The
+    the warning names the key, the cell, the traction and a dt below which it would, and the run
+    is predicted unstable (``ibframe run`` refuses it without --force). The
     warning's estimate, deviation = 0.5 T / (rho c_s^2), is checked against the density
     deviation the run raises in its first 20 steps (within 0.3-0.7 of T / (rho c_s^2); measured
     0.45 and 0.38)."""
@@ -315,6 +316,8 @@ def test_wall_push_beyond_the_lattice_is_warned_and_the_warning_predicts_the_den
         assert d == pytest.approx(0.25e-6, abs=0.02e-6) and T == pytest.approx(2e9 * (1e-6 - d))
         w = [m for m in sim.warnings if m.startswith("ib.wall_repulsion_range = 1 um")]
         assert len(w) == int(warned), sim.warnings
+        bad = sim.model.predicted_unstable()       # what `ibframe run` refuses without --force
+        assert (bad is not None and "walls' push" in bad["what"]) == warned, bad
         pc = 1000.0 * (0.5e-6 / sim.model.dt) ** 2 / 3
         peak = 0.0
         for _ in range(20):
