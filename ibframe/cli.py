@@ -98,10 +98,12 @@ def _cmd_run(args) -> int:
         dt = sim.model.dt
         raise SceneError(f"time.dt = {dt:.3g} s exceeds the estimated stability limit of "
                          f"{bad['what']}, {bad['dt_s']:.3g} s, by {dt / bad['dt_s']:.2g}x: the "
-                         f"run is predicted to blow up; set time.dt to at most "
+                         f"run is predicted to {bad.get('outcome', 'blow up')}; set time.dt to "
+                         f"at most "
                          f"{0.7 * bad['dt_s']:.3g} s (0.7 of the limit; `ibframe plan "
-                         f"{args.scene}` compares solvers and schemes), or add --force to run "
-                         "it anyway")
+                         f"{args.scene}` compares solvers and schemes)"
+                         + (f", or {bad['remedy']}" if bad.get("remedy") else "")
+                         + ", or add --force to run it anyway")
     for w in sim.warnings:
         print(f"warning: {w}", file=sys.stderr)
     _header(sim, scene, args)

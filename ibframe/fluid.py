@@ -202,10 +202,12 @@ class FluidSolver(abc.ABC):
         return None
 
     def wall_traction_capacity(self) -> "tuple[float, str] | None":
-        """(the largest traction [Pa] a membrane may press on the fluid before the solver's own
-        guard stops the run, how that figure is set, naming the scene key), or None where the
-        solver has no such bound (an incompressible one). The model checks a contact force's
-        traction at the start against it (e.g. ``ib.wall_repulsion_range``)."""
+        """(the largest traction T_max [Pa] a membrane may press on the fluid at this dt before
+        the solver's own guard stops the run, how that figure is set and what happens above it,
+        naming the scene key), or None where the solver has no such bound (an incompressible
+        one). T_max must go as 1 / dt^2 (a weakly compressible fluid's rho c_s^2, c_s ~ h / dt):
+        the model turns it into the dt limit dt sqrt(T_max / T) of a contact force's traction T
+        at the start (e.g. ``ib.wall_repulsion_range``)."""
         return None
 
     def dt_limits(self) -> "list[tuple[float, str]]":

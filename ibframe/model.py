@@ -85,8 +85,9 @@ class Model:
         if scene.cells:
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h, walls, ny_ * g.h)
             self.structures.add([self.cells])
-            self.warnings += (self._membrane_dt_warnings() + self.cells.warnings()
-                              + self._wall_push_warnings())
+            # the push first: it is the hint a density-guard stop at the first guard needs
+            self.warnings += (self._wall_push_warnings() + self._membrane_dt_warnings()
+                              + self.cells.warnings())
         # solvers on a periodic box ask for walls made of tethered IB points (built here, through
         # the registry, so the core never imports the structures package)
         wall_specs = self.solver.wall_markers()
@@ -199,9 +200,10 @@ class Model:
                                  else "estimate")})
         for dt, what in self.solver.dt_limits():
             out.append({"dt_s": float(dt), "what": what, "kind": "estimate"})
-        push = self._wall_push_limit() if self.cells is not None else None
+        push = self._wall_push_limit()
         if push is not None:
-            out.append({"dt_s": float(push[0]), "what": push[1], "kind": "estimate"})
+            out.append({"dt_s": float(push[0]), "what": push[1], "kind": "estimate",
+                        "remedy": push[3], "outcome": "be stopped by the solver's guard"})
         for d in out:
             d["exceeded"] = bool(self.solver.dt > d["dt_s"])
         return sorted(out, key=lambda d: d["dt_s"])
@@ -227,34 +229,37 @@ class Model:
                 f"{who}, {dt_max:.3g} s, by {self.solver.dt / dt_max:.2g}x: expect "
                 "the run to blow up; reduce time.dt (or the membrane moduli)"]
 
-    def _wall_push_limit(self) -> "tuple[float, str, str] | None":
-        """The walls' repulsion at the start against the largest traction the solver carries
-        (:meth:`ibframe.fluid.FluidSolver.wall_traction_capacity`): a cell packed inside the
+    def _wall_push_limit(self) -> "tuple[float, str, str, str] | None":
+        """The walls' contact force at t = 0 against the largest traction the solver carries
+        (:meth:`ibframe.fluid.FluidSolver.wall_traction_capacity`): a cell starting inside the
         repulsion's range is pushed off at once, and on a weakly compressible fluid that push
-        can stop the run at its first guard. (the largest dt [s] at which the solver carries
-        the push, what sets it, the one-line warning when time.dt is above it) or None (no
-        repulsion, no cell inside its range, or a solver without such a bound). The capacity
-        goes as 1 / dt^2 (the LBM's rho c_s^2), so the dt that carries a push T is
+        can stop the run at its first guard. Returns (the largest dt [s] at which the solver
+        carries the push, what sets it, the one-line warning when time.dt is above it, the
+        remedies besides a smaller dt), or None (no contact force, no cell inside its range, or a solver without such
+        a bound). The capacity goes as 1 / dt^2, so the dt that carries a push T is
         dt sqrt(T_max / T)."""
-        push = getattr(self.cells, "wall_push", None)
         cap = self.solver.wall_traction_capacity()
-        got = push(self.cells.initial_positions()) if push is not None else None
-        if cap is None or got is None:
+        if cap is None or self.cells is None:
+            return None
+        got = self.cells.wall_push(self.cells.initial_positions())
+        if got is None:
             return None
         (T, i, d), (T_max, how) = got, cap
         ib, dt = self.scene.ib, self.solver.dt
         dt_max = dt * math.sqrt(T_max / T)
-        what = (f"the walls' push at the start (ib.wall_repulsion_range = "
+        d0_max = d + T_max / ib.wall_repulsion_stiffness
+        what = (f"the walls' push at t = 0 (ib.wall_repulsion_range = "
                 f"{ib.wall_repulsion_range * 1e6:.3g} um: {T:.3g} Pa on "
                 f"{self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall) on the "
-                f"{self.solver.name}'s lattice")
+                f"{self.solver.name} solver")
+        kappa_max = ib.wall_repulsion_stiffness * T_max / T
+        remedy = (f"ib.wall_repulsion_stiffness below {kappa_max:.3g} N/m^3 or "
+                  f"ib.wall_repulsion_range below {d0_max * 1e6:.3g} um")
         warning = (f"ib.wall_repulsion_range = {ib.wall_repulsion_range * 1e6:.3g} um: the walls "
-                   f"push {self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall at the start, "
-                   f"with {T:.3g} Pa, beyond the {T_max:.3g} Pa {how}: expect the density guard "
-                   f"to stop the run; reduce time.dt below {dt_max:.3g} s or "
-                   f"ib.wall_repulsion_stiffness below "
-                   f"{ib.wall_repulsion_stiffness * T_max / T:.3g} N/m^3, or the range")
-        return dt_max, what, warning
+                   f"push {self.cells.body_label(i)}, {d * 1e6:.3g} um from a wall at t = 0, "
+                   f"with {T:.3g} Pa, beyond the {T_max:.3g} Pa {how}; reduce time.dt below "
+                   f"{dt_max:.3g} s, {remedy}")
+        return dt_max, what, warning, remedy
 
     def _wall_push_warnings(self) -> list[str]:
         lim = self._wall_push_limit()

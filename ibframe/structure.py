@@ -61,6 +61,12 @@ class Structure:
         """One-line warnings about the set-up (e.g. markers too far apart to hold the fluid)."""
         return []
 
+    def wall_push(self, X: np.ndarray) -> "tuple[float, int, float] | None":
+        """(the largest traction [Pa] a contact force of the walls puts on the fluid at the
+        positions X (N, 2) [m], the body it acts on, that marker's distance from its wall [m]),
+        or None if the structure has no such force or no marker within its reach."""
+        return None
+
     def stable_dt(self, scale: float) -> "tuple[float, int] | None":
         """(estimated largest stable dt [s] of an explicit IB step, the body that sets it), given
         the fluid solver's ``scale = c sqrt(rho h^3)`` [s sqrt(N/m)] (c from

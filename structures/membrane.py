@@ -245,8 +245,9 @@ class MembraneSet(Structure):
 
     def wall_push(self, X: np.ndarray) -> "tuple[float, int, float] | None":
         """(the walls' largest repulsion traction kappa (d0 - d) [Pa] on any marker of X (N, 2)
-        [m], the cell it acts on, that marker's distance d [m] from its wall), or None without
-        the repulsion or with every marker beyond its range d0 (``_kernels.wall_repulsion``)."""
+        [m], the cell it acts on, that marker's distance d [m] from its wall, y = 0 or the
+        channel's width), or None without the repulsion or with every marker beyond its range
+        d0 (``_kernels.wall_repulsion``; :meth:`ibframe.structure.Structure.wall_push`)."""
         if self.wall_repulsion is None or not len(X):
             return None
         d0, kappa, width = self.wall_repulsion

@@ -316,9 +316,11 @@ def test_wall_push_beyond_the_lattice_is_warned_and_the_warning_predicts_the_den
         assert d == pytest.approx(0.25e-6, abs=0.02e-6) and T == pytest.approx(2e9 * (1e-6 - d))
         w = [m for m in sim.warnings if m.startswith("ib.wall_repulsion_range = 1 um")]
         assert len(w) == int(warned), sim.warnings
-        bad = sim.model.predicted_unstable()       # what `ibframe run` refuses without --force
-        assert (bad is not None and "walls' push" in bad["what"]) == warned, bad
-        pc = 1000.0 * (0.5e-6 / sim.model.dt) ** 2 / 3
+        pc = 1000.0 * (0.5e-6 / sim.model.dt) ** 2 / 3         # rho c_s^2 [Pa]
+        push = [lim for lim in sim.model.stability_limits() if "walls' push" in lim["what"]]
+        assert len(push) == 1 and push[0]["exceeded"] == warned, push   # `ibframe run` refuses
+        assert push[0]["dt_s"] == pytest.approx(sim.model.dt * math.sqrt(0.05 * 2 * pc / T),
+                                                rel=1e-2)
         peak = 0.0
         for _ in range(20):
             sim.model.step(1)
@@ -328,4 +330,33 @@ def test_wall_push_beyond_the_lattice_is_warned_and_the_warning_predicts_the_den
             msg = w[0]
             assert "cells[0] (platelet)" in msg and f"{T:.3g} Pa" in msg and "\n" not in msg
             dt_ok = float(msg.split("reduce time.dt below ")[1].split(" s")[0])
-            assert dt_ok == pytest.approx(sim.model.dt * math.sqrt(0.05 * 2 * pc / T), rel=1e-2)
+            assert dt_ok == pytest.approx(push[0]["dt_s"], rel=1e-2)
+            d0_ok = float(msg.split("ib.wall_repulsion_range below ")[1].split(" um")[0])
+            assert d0_ok == pytest.approx((d + 0.05 * 2 * pc / 2e9) * 1e6, rel=1e-2)
+
+
+def test_run_refuses_a_wall_push_the_lattice_cannot_carry(tmp_path):
+    """`ibframe run` of the platelet 0.25 um off the wall with a 1 um repulsion at dt = 2e-7 s
+    (the test above: limit 7.4e-8 s) is refused before any work, naming the push's limit and
+    its remedies (dt, stiffness, range) in one line; nothing is written."""
+    import subprocess
+    import sys
+    from tests.scenes import write_toml
+    plt = PLT | {"center": ["10 um", "1.25 um"]}
+    raw = scene([plt], flow={"top_wall_velocity": "0 m/s", "bottom_wall_velocity": "0 m/s"},
+                ib={"wall_repulsion_range": "1 um"}, time={"dt": "2e-7 s"})
+    path = write_toml(tmp_path / "push.toml", raw)
+    r = subprocess.run([sys.executable, "-m", "ibframe.cli", "run", str(path), "--no-progress",
+                        "--output", str(tmp_path / "out")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode != 0
+    line = r.stderr.strip().splitlines()[-1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lim = ibframe.build(ibframe.load_scene(raw)).model.predicted_unstable()
+    assert "walls' push" in lim["what"] and lim["dt_s"] == pytest.approx(7.4e-8, rel=0.02)
+    for words in ("time.dt = 2e-07 s", "walls' push at t = 0", "cells[0] (platelet)",
+                  f"at most {0.7 * lim['dt_s']:.3g} s", "ib.wall_repulsion_stiffness below",
+                  "ib.wall_repulsion_range below", "--force"):
+        assert words in line, line
+    assert not (tmp_path / "out").exists()

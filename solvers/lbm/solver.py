@@ -463,9 +463,10 @@ class LBMSolver(FluidSolver):
         cfg, u = self.config, self.config.units
         pc = u.rho0 * (u.h / u.dt) ** 2 / 3.0
         cap = cfg.max_density_deviation * pc / self.TRACTION_DENSITY_RATIO
-        return cap, (f"the LBM carries within lbm.max_density_deviation = "
+        return cap, (f"the LBM's lattice carries within lbm.max_density_deviation = "
                      f"{cfg.max_density_deviation:g} at this dt ({cfg.max_density_deviation:g} x "
-                     f"rho c_s^2 / {self.TRACTION_DENSITY_RATIO:g}, rho c_s^2 = {pc:.3g} Pa)")
+                     f"rho c_s^2 / {self.TRACTION_DENSITY_RATIO:g}, rho c_s^2 = {pc:.3g} Pa; "
+                     "an estimate): expect its density guard to stop the run")
 
     def dt_limits(self) -> "list[tuple[float, str]]":
         cfg, u = self.config, self.config.units
