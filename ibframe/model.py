@@ -82,9 +82,11 @@ class Model:
             scene = self.scene = dataclasses.replace(scene, cells=scene.cells + tuple(packed),
                                                      packing=type(scene.packing)())
         self.cells = None
+        self._push_limit = None      # the walls' push at t = 0 (_wall_push_limit), once
         if scene.cells:
             self.cells = get_structure("cells")(scene, g.h, nx_ * g.h, walls, ny_ * g.h)
             self.structures.add([self.cells])
+            self._push_limit = self._wall_push_limit()
             # the push first: it is the hint a density-guard stop at the first guard needs
             self.warnings += (self._wall_push_warnings() + self._membrane_dt_warnings()
                               + self.cells.warnings())
@@ -200,7 +202,7 @@ class Model:
                                  else "estimate")})
         for dt, what in self.solver.dt_limits():
             out.append({"dt_s": float(dt), "what": what, "kind": "estimate"})
-        push = self._wall_push_limit()
+        push = self._push_limit
         if push is not None:
             out.append({"dt_s": float(push[0]), "what": push[1], "kind": "estimate",
                         "remedy": push[3], "outcome": "be stopped by the solver's guard"})
@@ -235,9 +237,9 @@ class Model:
         repulsion's range is pushed off at once, and on a weakly compressible fluid that push
         can stop the run at its first guard. Returns (the largest dt [s] at which the solver
         carries the push, what sets it, the one-line warning when time.dt is above it, the
-        remedies besides a smaller dt), or None (no contact force, no cell inside its range, or a solver without such
-        a bound). The capacity goes as 1 / dt^2, so the dt that carries a push T is
-        dt sqrt(T_max / T)."""
+        remedies besides a smaller dt), or None (no contact force, no cell inside its range, or
+        a solver without such a bound). The capacity goes as 1 / dt^2, so the dt that carries a
+        push T is dt sqrt(T_max / T). Computed once, in the constructor (``_push_limit``)."""
         cap = self.solver.wall_traction_capacity()
         if cap is None or self.cells is None:
             return None
@@ -262,7 +264,7 @@ class Model:
         return dt_max, what, warning, remedy
 
     def _wall_push_warnings(self) -> list[str]:
-        lim = self._wall_push_limit()
+        lim = self._push_limit
         return [lim[2]] if lim is not None and self.solver.dt > lim[0] else []
 
     # -- diagnostics -----------------------------------------------------------------------
