@@ -1,7 +1,29 @@
+"""Shared fixtures, and one numba cache per test process.
+
+numba's on-disk cache (``cache=True``) is not safe for two processes that compile different
+signatures of one kernel at the same moment: both read the cache index before either writes
+it, both pick data file ``.1.nbc``, and the index one leaves can point at the data the other
+wrote, so a later load runs code compiled for other types (numba's caching.py,
+``IndexDataCacheFile.save``; numba issues 4807, 10128). A fresh clone's suite under xdist is
+that case, every worker compiling the kernels at once; one CI run (of cd41859) lost a worker
+to a crash in the ensemble test, not reproduced since, and this race is its likely cause. So
+each xdist worker (and what it spawns: Dask workers and CLI
+subprocesses inherit the variable) keeps its own cache, under NUMBA_CACHE_DIR if the user set
+one, else under the temporary folder; a second run of the suite on the same machine reuses it.
+"""
 import os
+import sys
+import tempfile
 from pathlib import Path
 
 import pytest
+
+_base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+    tempfile.gettempdir(), f"ibframe-test-numba-{os.getuid() if hasattr(os, 'getuid') else 0}")
+os.environ["NUMBA_CACHE_DIR"] = os.path.join(_base, os.environ.get("PYTEST_XDIST_WORKER",
+                                                                    "main"))
+if "numba" in sys.modules:          # imported by a plugin before this file: read the variable again
+    sys.modules["numba"].config.reload_config()
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
