@@ -93,17 +93,9 @@ def _cmd_run(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # printed below, once, as one line each
         sim = build(scene)
-    bad = sim.model.predicted_unstable()
-    if bad is not None and not args.force:
-        dt = sim.model.dt
-        raise SceneError(f"time.dt = {dt:.3g} s exceeds the estimated stability limit of "
-                         f"{bad['what']}, {bad['dt_s']:.3g} s, by {dt / bad['dt_s']:.2g}x: the "
-                         f"run is predicted to {bad.get('outcome', 'blow up')}; set time.dt to "
-                         f"at most "
-                         f"{0.7 * bad['dt_s']:.3g} s (0.7 of the limit; `ibframe plan "
-                         f"{args.scene}` compares solvers and schemes)"
-                         + (f", or {bad['remedy']}" if bad.get("remedy") else "")
-                         + ", or add --force to run it anyway")
+    refusal = sim.model.refusal(args.scene)
+    if refusal is not None and not args.force:
+        raise SceneError(refusal)
     for w in sim.warnings:
         print(f"warning: {w}", file=sys.stderr)
     _header(sim, scene, args)
@@ -467,7 +459,7 @@ def _cmd_ensemble(args) -> int:
                               overrides=args.set or [], solver=args.solver,
                               threads=args.threads, checkpoint_s=checkpoint_s,
                               average_from=_time_arg("--average-from", args.average_from),
-                              progress=not args.no_progress)
+                              progress=not args.no_progress, force=args.force)
     except EnsembleInterrupted as exc:
         print(f"ibframe: {exc}", file=sys.stderr)
         return 130
@@ -625,6 +617,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="start of the averaging window, simulated time, e.g. '200 ms' (default: "
                    "half the duration)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument("--force", action="store_true",
+                   help="run a scene whose time.dt is above an estimated stability limit "
+                   "(refused without it, checked on the first run to do)")
     e.set_defaults(func=_cmd_ensemble)
 
     b = sub.add_parser(

@@ -159,13 +159,17 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
                  overrides=(), solver: "str | None" = None, threads: int = 1,
                  checkpoint_s: "float | None" = DEFAULT_CHECKPOINT_S,
                  average_from: "float | None" = None, progress: bool = True,
-                 log=print) -> dict:
+                 log=print, force: bool = False) -> dict:
     """Run ``runs`` realisations of the scene on Dask and aggregate them (module docstring).
 
     Returns the aggregate (also written to ``OUT/ensemble.json``) with "members" (finished
     runs), "failed" ([{"index", "seed", "error"}]) and the pooled statistics
     (:func:`aggregate`). Errors in the arguments or the scene are raised (IbframeError) before
-    any run starts."""
+    any run starts, and so is a scene predicted unstable (:meth:`ibframe.model.Model.refusal`,
+    as ``ibframe run`` refuses it) unless ``force``: the first run still to do is built here to
+    check (its packing made once more). Its placement stands for the others'; the push of the
+    walls at t = 0 depends on where each run's cells start, and a run that differs there stops
+    at its first guard with that warning as the hint."""
     from .scene import load_scene
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise IbframeError(f"--runs {runs!r}: must be a whole number >= 1")
@@ -189,6 +193,7 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
     # absolute paths: the workers of a remote scheduler do not share this process's folder
     out = Path(output if output is not None else Path("results") / f"{base.name}_ensemble")
     out = out.resolve()
+    scene_arg = str(scene_path)
     scene_path = Path(scene_path).resolve()
     out.mkdir(parents=True, exist_ok=True)
     plan = []
@@ -206,6 +211,17 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
             members[i] = m
         else:
             todo.append((i, s, ov, d))
+    if todo and not force:
+        import warnings
+
+        from .simulation import build
+        i, s, ov, d = todo[0]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # each run prints its own
+            refusal = build(load_scene(scene_path, overrides=ov, solver=solver)).model.refusal(
+                scene_arg)
+        if refusal is not None:
+            raise SceneError(f"run {i} (seed {s}): {refusal}")
     if members:
         log(f"ibframe: {len(members)} of {runs} runs already finished in {out} (read back)")
     if todo:

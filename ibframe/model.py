@@ -212,9 +212,25 @@ class Model:
 
     def predicted_unstable(self) -> "dict | None":
         """The smallest estimated limit (``kind`` 'estimate') that time.dt exceeds, or None: what
-        ``ibframe run`` refuses without ``--force``."""
+        ``ibframe run`` and ``ibframe ensemble`` refuse without ``--force``."""
         return next((d for d in self.stability_limits()
                      if d["exceeded"] and d["kind"] == "estimate"), None)
+
+    def refusal(self, scene_arg: str) -> "str | None":
+        """The one-line refusal of a scene :meth:`predicted_unstable` flags (None if none): the
+        limit, what sets it, the outcome, a dt 0.7 of the limit and any other remedy;
+        ``scene_arg`` is the scene as the user named it (for the `ibframe plan` hint)."""
+        bad = self.predicted_unstable()
+        if bad is None:
+            return None
+        dt = self.dt
+        return (f"time.dt = {dt:.3g} s exceeds the estimated stability limit of {bad['what']}, "
+                f"{bad['dt_s']:.3g} s, by {dt / bad['dt_s']:.2g}x: the run is predicted to "
+                f"{bad.get('outcome', 'blow up')}; set time.dt to at most "
+                f"{0.7 * bad['dt_s']:.3g} s (0.7 of the limit; `ibframe plan {scene_arg}` "
+                "compares solvers and schemes)"
+                + (f", or {bad['remedy']}" if bad.get("remedy") else "")
+                + ", or add --force to run it anyway")
 
     def _membrane_dt_warnings(self) -> list[str]:
         lim = self.membrane_dt_limit()

@@ -318,6 +318,48 @@ def test_bad_arguments_are_refused_before_any_work(scene, tmp_path, monkeypatch)
     assert not (tmp_path / "x").exists()
 
 
+def test_a_scene_predicted_unstable_is_refused_before_dispatch_unless_forced(scene, tmp_path,
+                                                                          monkeypatch, capsys):
+    """The seed's stiff red cell at the tiny scene's dt (1e-7 s) is far above its explicit-IB
+    limit: run_ensemble refuses it before any cluster starts or run folder is written, with the
+    refusal `ibframe run` gives for the first run (Model.refusal of that run's own scene), its
+    index and seed in front; the command exits 2 with it; with force the check is skipped and
+    the dispatch is reached (here a stand-in that raises)."""
+    import warnings
+
+    from ibframe.cli import main
+    from ibframe.scene import load_scene
+    from ibframe.simulation import build
+    ov = ['packing.preset="seed"']
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        first = build(load_scene(scene, overrides=en.member_overrides(
+            ov, 5, 1, en.DEFAULT_CHECKPOINT_S))).model
+    ref = first.refusal(str(scene))
+    assert ref is not None and first.dt > first.predicted_unstable()["dt_s"]
+    reached = []
+
+    def no_cluster(*a):
+        reached.append(a)
+        raise RuntimeError("dispatch reached")
+    monkeypatch.setattr(en, "_client", no_cluster)
+    out = tmp_path / "ens"
+    with pytest.raises(SceneError) as e:
+        en.run_ensemble(scene, 2, overrides=ov, output=out, progress=False, log=lambda *a: None)
+    assert str(e.value) == f"run 0 (seed 5): {ref}"
+    assert "cells[" in ref and "--force" in ref
+    assert not reached and not (out / "run_000").exists()
+    capsys.readouterr()
+    assert main(["ensemble", str(scene), "--runs", "2", "--set", ov[0], "--output", str(out),
+                 "--no-progress"]) == 2
+    assert "run 0 (seed 5): time.dt = 1e-07 s exceeds the estimated stability limit" in \
+        capsys.readouterr().err
+    with pytest.raises(RuntimeError, match="dispatch reached"):
+        en.run_ensemble(scene, 2, overrides=ov, output=out, progress=False,
+                        log=lambda *a: None, force=True)
+    assert len(reached) == 1
+
+
 def test_blood_without_platelets_still_writes_the_layer_and_its_series(tmp_path):
     """Red cells and no platelets: no histogram, but blood.h5 holds the series and
     blood_series.png is drawn; the layer is the file's own."""
