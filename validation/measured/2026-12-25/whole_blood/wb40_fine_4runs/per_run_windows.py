@@ -32,7 +32,8 @@ with h5py.File(path, "r") as f:
     runs = sorted(f["series"])
     end = min(f["series"][r]["t"][-1] for r in runs) * 1e3
     print(f"{len(runs)} runs, common end {end:.0f} ms")
-    edges = [e for e in (0, 25, 50, 75, 100, 125, 150, 175, 200) if e < end] + [end]
+    cuts = (0, 25, 50, 75, 100, 125, 150, 175, 200, 250, 300, 350)
+    edges = [e for e in cuts if e < end] + [end]
     wins = list(zip(edges[:-1], edges[1:])) + [(end / 2, end)]
     for a, b in wins:
         print(f"--- {a:.0f}-{b:.0f} ms: layer membranes / centres [um], velocity [mm/s], "
