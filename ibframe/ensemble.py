@@ -165,11 +165,11 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
     Returns the aggregate (also written to ``OUT/ensemble.json``) with "members" (finished
     runs), "failed" ([{"index", "seed", "error"}]) and the pooled statistics
     (:func:`aggregate`). Errors in the arguments or the scene are raised (IbframeError) before
-    any run starts, and so is a scene predicted unstable (:meth:`ibframe.model.Model.refusal`,
-    as ``ibframe run`` refuses it) unless ``force``: the first run still to do is built here to
-    check (its packing made once more). Its placement stands for the others'; the push of the
-    walls at t = 0 depends on where each run's cells start, and a run that differs there stops
-    at its first guard with that warning as the hint."""
+    any run starts or its folder is made, and so is a scene predicted unstable
+    (:meth:`ibframe.model.Model.refusal`, as ``ibframe run`` refuses it) unless ``force``: the
+    first run still to do is built here to check (:func:`_refusal`). Its placement stands for
+    the others'; the push of the walls at t = 0 depends on where each run's cells start, and a
+    run that differs there stops at its first guard with that warning as the hint."""
     from .scene import load_scene
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise IbframeError(f"--runs {runs!r}: must be a whole number >= 1")
@@ -195,7 +195,6 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
     out = out.resolve()
     scene_arg = str(scene_path)
     scene_path = Path(scene_path).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     plan = []
     for i in range(runs):
         ov = member_overrides(overrides, s0 + i, threads, checkpoint_s)
@@ -212,16 +211,12 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
         else:
             todo.append((i, s, ov, d))
     if todo and not force:
-        import warnings
-
-        from .simulation import build
         i, s, ov, d = todo[0]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")      # each run prints its own
-            refusal = build(load_scene(scene_path, overrides=ov, solver=solver)).model.refusal(
-                scene_arg)
+        log(f"ibframe: checking run {i} (seed {s}) against the scene's stability limits")
+        refusal = _refusal(scene_path, ov, solver, scene_arg)
         if refusal is not None:
             raise SceneError(f"run {i} (seed {s}): {refusal}")
+    out.mkdir(parents=True, exist_ok=True)
     if members:
         log(f"ibframe: {len(members)} of {runs} runs already finished in {out} (read back)")
     if todo:
@@ -283,6 +278,30 @@ def run_ensemble(scene_path, runs: int, seed: "int | None" = None,
                   finished=len(members), output=str(out))
     write_aggregate(result, out)
     return result
+
+
+def _refusal(scene_path, overrides, solver, scene_arg) -> "str | None":
+    """:meth:`ibframe.model.Model.refusal` of one run's scene, built here (its packing made once
+    more; one thread, which no limit depends on, and numba's thread count put back after), or
+    None where it is not predicted unstable, or where it cannot be built: then that run fails
+    on its worker with its own error and the others go on, as any failed run."""
+    import warnings
+
+    import numba
+
+    from .scene import load_scene
+    from .simulation import build
+    threads = numba.get_num_threads()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # as run_member ignores them: a guard's
+            scene = load_scene(scene_path, overrides=[*overrides, "machine.threads=1"],
+                               solver=solver)    # error carries the first as its hint
+            return build(scene).model.refusal(scene_arg)
+    except IbframeError:
+        return None
+    finally:
+        numba.set_num_threads(threads)
 
 
 def _cores() -> int:

@@ -6,27 +6,31 @@ it, both pick data file ``.1.nbc``, and the index one leaves can point at the da
 wrote, so a later load runs code compiled for other types (numba's caching.py,
 ``IndexDataCacheFile.save``; numba issues 4807, 10128). A fresh clone's suite under xdist is
 that case, every worker compiling the kernels at once; one CI run (of cd41859) lost a worker
-to a crash in the ensemble test, not reproduced since, and this race is its likely cause. So
-each xdist worker (and what it spawns: Dask workers and CLI
-subprocesses inherit the variable) keeps its own cache, under NUMBA_CACHE_DIR if the user set
-one, else under the temporary folder; a second run of the suite on the same machine reuses it.
+to a crash in the ensemble test, not reproduced since, and this race is its likely cause.
+
+So each xdist worker keeps its own cache, in this checkout's ``.pytest_cache/numba/<worker>``
+(git-ignored; a fresh clone's is cold, and no other user's folder is ever read), or under
+NUMBA_CACHE_DIR if the user set one; a second run of the suite reuses it. What a worker spawns
+inherits the variable: its Dask workers share its folder, which is safe while they compile the
+same signatures (they run the same scene), and so do its CLI subprocesses. The base is kept in
+IBFRAME_TEST_NUMBA_BASE, so that the xdist controller, which loads this file too, does not
+nest the workers' folders under its own.
 """
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import pytest
 
-_base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-    tempfile.gettempdir(), f"ibframe-test-numba-{os.getuid() if hasattr(os, 'getuid') else 0}")
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+_base = os.environ.setdefault("IBFRAME_TEST_NUMBA_BASE", os.environ.get("NUMBA_CACHE_DIR")
+                              or str(ROOT / ".pytest_cache" / "numba"))
 os.environ["NUMBA_CACHE_DIR"] = os.path.join(_base, os.environ.get("PYTEST_XDIST_WORKER",
                                                                     "main"))
 if "numba" in sys.modules:          # imported by a plugin before this file: read the variable again
     sys.modules["numba"].config.reload_config()
-
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = ROOT / "examples"
 
 
 @pytest.fixture

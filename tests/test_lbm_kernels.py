@@ -316,12 +316,13 @@ def test_kernels_compiled_here_and_loaded_from_the_cache_agree_bit_for_bit(tmp_p
 def test_each_test_process_keeps_its_own_kernel_cache():
     """The suite's workers do not share numba's cache (tests/conftest.py: two processes that
     compile different signatures of one kernel at once can leave an index that points at the
-    other's code): this process's NUMBA_CACHE_DIR ends in its xdist worker id, and a kernel's
-    cache files are written under it, not beside the source."""
+    other's code): this process's NUMBA_CACHE_DIR is the suite's base folder and its xdist
+    worker id (not nested under the controller's), and numba's locator puts a kernel's cache
+    files under it, not beside the source."""
     import os
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     d = os.environ["NUMBA_CACHE_DIR"]
-    assert os.path.basename(d) == worker
+    assert d == os.path.join(os.environ["IBFRAME_TEST_NUMBA_BASE"], worker)
     assert numba.config.CACHE_DIR == d
     where = K.guard_stats._cache._cache_path             # the folder numba's locator chose
     assert os.path.commonpath([where, d]) == d
