@@ -31,8 +31,9 @@ Watching a run: from its first frame on, the file is in HDF5's single-writer/mul
 axis of the datasets may differ by one while a frame is being appended). A run that ended
 normally (or by Ctrl-C) closes the file, which plain ``h5py.File(path)`` then opens. A run killed
 outright leaves the file marked "open for writing": ``swmr=True`` readers still read it, and
-``ibframe run --restart`` clears the mark (:func:`clear_swmr_mark`) once it has checked that the
-process that wrote it is gone.
+``ibframe run --restart`` clears the mark, and sets the superblock's end of allocated space to
+the file's size, which a writer killed in mid-flush can leave short of its last chunks or past its
+end (:func:`clear_swmr_mark`), once it has checked that the process that wrote it is gone.
 """
 from __future__ import annotations
 
@@ -154,15 +155,29 @@ def open_for_reading(path):
 def clear_swmr_mark(path) -> bool:
     """Clear the "file open for writing" flags that a SWMR writer killed before it closed the
     file leaves in the superblock (what HDF5's ``h5clear -s`` does: the consistency-flags byte
-    set to 0 and the superblock checksum recomputed). Call only when the writer is gone.
-    Returns whether anything was changed."""
+    set to 0 and the superblock checksum recomputed), and make the superblock's end of allocated
+    space (EOA) cover every byte of the file: EOA = max(EOA, EOF), the file padded with zeros
+    up to an EOA beyond its end. A writer killed while it flushed a frame can leave its
+    superblock with an EOA short of chunks that the file's index already points to, or ahead of
+    the bytes it had written. Left short, HDF5 allocates new space over those chunks on
+    reopening ("addr overflow" errors when the datasets close, and a damaged file); left ahead,
+    it refuses to open the file ("truncated file"). Call only when the writer is gone. Returns
+    whether anything was changed."""
     sb = _superblock(path)
     if sb is None or sb[0][11] == 0:
         return False
     data, n = bytearray(sb[0]), sb[1]
     data[11] = 0
+    size_of_offsets = data[9]
+    at = 12 + 2 * size_of_offsets   # base address, superblock extension address, then the EOA
+    eoa = int.from_bytes(data[at:at + size_of_offsets], "little")
+    eof = os.path.getsize(path)
+    eoa_new = max(eoa, eof)
+    data[at:at + size_of_offsets] = eoa_new.to_bytes(size_of_offsets, "little")
     data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
     with open(path, "r+b") as fh:
+        if eof < eoa_new:
+            fh.truncate(eoa_new)    # pads with zeros: space the killed writer had allocated
         fh.write(bytes(data))
         fh.flush()
         os.fsync(fh.fileno())
@@ -172,10 +187,13 @@ def clear_swmr_mark(path) -> bool:
 def being_written(path) -> "int | None":
     """The process id of a live run writing ``path`` now (the file carries the "open for
     writing" mark and its writer is alive on this host), else None."""
+    return _writer_alive(path) if _marked(path) else None
+
+
+def _marked(path) -> bool:
+    """Whether ``path`` carries the "open for writing" mark of a SWMR writer."""
     sb = _superblock(path) if Path(path).is_file() else None
-    if sb is None or sb[0][11] == 0:
-        return None
-    return _writer_alive(path)
+    return sb is not None and sb[0][11] != 0
 
 
 def _writer_alive(path) -> "int | None":
@@ -257,7 +275,11 @@ class OutputWriter:
         try:
             self.f = h5py.File(self.path, "a", libver="latest")
         except OSError as exc:
-            if "already open for write" not in str(exc):
+            # a writer killed outright leaves its mark, and may leave the superblock's end of
+            # allocated space ahead of the bytes it wrote, which HDF5 reports first
+            killed = "already open for write" in str(exc) or (
+                "truncated" in str(exc) and _marked(self.path))
+            if not killed:
                 raise SimulationError(f"output file {str(self.path)!r}: cannot be reopened "
                                       f"({exc})") from None
             pid = _writer_alive(self.path)

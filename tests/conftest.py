@@ -5,8 +5,9 @@ signatures of one kernel at the same moment: both read the cache index before ei
 it, both pick data file ``.1.nbc``, and the index one leaves can point at the data the other
 wrote, so a later load runs code compiled for other types (numba's caching.py,
 ``IndexDataCacheFile.save``; numba issues 4807, 10128). A fresh clone's suite under xdist is
-that case, every worker compiling the kernels at once; one CI run (of cd41859) lost a worker
-to a crash in the ensemble test, not reproduced since, and this race is its likely cause.
+that case, every worker compiling the kernels at once. (The worker that two CI runs lost in the
+ensemble test was not this race but HDF5's, after the SIGKILL test's restart into a killed
+writer's file: see ibframe.io.clear_swmr_mark.)
 
 So each xdist worker keeps its own cache, in this checkout's ``.pytest_cache/numba/<worker>``
 (git-ignored; a fresh clone's is cold, and no other user's folder is ever read), or under

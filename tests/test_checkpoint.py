@@ -128,6 +128,47 @@ def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path):
     assert len(t) == frames_ck + 2 and t[-1] == pytest.approx(t_ck + 2e-6, rel=1e-9)
 
 
+@pytest.mark.parametrize("eoa_at", ["inside the last frame", "past the end"])
+def test_restart_repairs_the_end_of_space_a_killed_writer_left(tmp_path, monkeypatch, eoa_at):
+    """A writer killed while it flushed a frame can leave the superblock's end of allocated space
+    (EOA) short of chunks that the file's index points to (CI, once: "addr overflow" when the
+    restarted run's datasets closed, then a segfault in the same process at the next file it
+    closed) or past the bytes it wrote (HDF5: "truncated file"). Both made here from a run's
+    file: the "open for writing" mark set, the EOA inside the last frame's velocity chunk (4096
+    bytes in, as CI's was) or 50000 bytes past the end, the checksum recomputed. The restart
+    sets the EOA to the file's size (padding it), raises no HDF5 error on any close, and its
+    file equals an uninterrupted run's frame for frame, bit for bit."""
+    import gc
+    from ibframe.io import _lookup3, _superblock
+    a, c = tmp_path / "a", tmp_path / "c"
+    ibframe.build(scene("lbm")).run(duration=1.7e-6, progress=False, directory=a)
+    ibframe.build(scene("lbm")).run(progress=False, directory=c)
+    path = a / "ck.h5"
+    with h5py.File(path) as f:
+        v = f["frames/velocity"]
+        last = v.id.get_chunk_info(v.shape[0] - 1).byte_offset
+    data, n = _superblock(path)
+    data = bytearray(data)
+    eoa = last + 4096 if eoa_at == "inside the last frame" else path.stat().st_size + 50000
+    data[11] = 5                                    # SWMR writer: file open for writing
+    data[28:36] = eoa.to_bytes(8, "little")         # base, extension, then the EOA (8-byte)
+    data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
+    with open(path, "r+b") as fh:
+        fh.write(bytes(data))
+    errors = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: errors.append(repr(u.exc_value)))
+    ck = sorted(a.glob("ck_step*.ckpt.h5"))[0]      # at 1 us: the frames after it are dropped
+    ibframe.build(scene("lbm")).run(progress=False, directory=a, restart=ck)
+    gc.collect()
+    assert errors == []
+    data, n = _superblock(path)
+    assert data[11] == 0 and int.from_bytes(data[28:36], "little") == path.stat().st_size
+    fa, fc = frames(path), frames(c / "ck.h5")
+    assert set(fa) == set(fc) and len(fa["time"]) == 9
+    for k in fa:
+        np.testing.assert_array_equal(fa[k], fc[k], err_msg=k)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_writes_a_checkpoint_and_says_how_to_resume(tmp_path, sig):
     out = tmp_path / "o"
