@@ -128,14 +128,15 @@ def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path):
     assert len(t) == frames_ck + 2 and t[-1] == pytest.approx(t_ck + 2e-6, rel=1e-9)
 
 
-@pytest.mark.parametrize("eoa_at", ["inside the last frame", "past the end"])
+@pytest.mark.parametrize("eoa_at", ["at the last frame", "past the end"])
 def test_restart_repairs_the_end_of_space_a_killed_writer_left(tmp_path, monkeypatch, eoa_at):
     """A writer killed while it flushed a frame can leave the superblock's end of allocated space
-    (EOA) short of chunks that the file's index points to (CI, once: "addr overflow" when the
-    restarted run's datasets closed, then a segfault in the same process at the next file it
-    closed) or past the bytes it wrote (HDF5: "truncated file"). Both made here from a run's
-    file: the "open for writing" mark set, the EOA inside the last frame's velocity chunk (4096
-    bytes in, as CI's was) or 50000 bytes past the end, the checksum recomputed. The restart
+    (EOA) short of chunks that the file's index points to (3 of 20 runs killed at random here,
+    with the other core busy, left it at the start of the last frame's velocity chunk; CI, twice:
+    "addr overflow" when the restarted run's datasets closed, then a segfault in the same process
+    at the next file it closed) or past the bytes it wrote (HDF5: "truncated file"). Both made
+    here from a run's file: the "open for writing" mark set, the EOA at the start of the last
+    frame's velocity chunk or 50000 bytes past the end, the checksum recomputed. The restart
     sets the EOA to the file's size (padding it), raises no HDF5 error on any close, and its
     file equals an uninterrupted run's frame for frame, bit for bit."""
     import gc
@@ -149,7 +150,7 @@ def test_restart_repairs_the_end_of_space_a_killed_writer_left(tmp_path, monkeyp
         last = v.id.get_chunk_info(v.shape[0] - 1).byte_offset
     data, n = _superblock(path)
     data = bytearray(data)
-    eoa = last + 4096 if eoa_at == "inside the last frame" else path.stat().st_size + 50000
+    eoa = last if eoa_at == "at the last frame" else path.stat().st_size + 50000
     data[11] = 5                                    # SWMR writer: file open for writing
     data[28:36] = eoa.to_bytes(8, "little")         # base, extension, then the EOA (8-byte)
     data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
