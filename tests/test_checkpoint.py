@@ -105,7 +105,13 @@ def _start(tmp_path):
     return p, out
 
 
-def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path):
+def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path, monkeypatch):
+    """A run killed outright at a random moment: its file reads in SWMR mode and its newest
+    checkpoint restarts into it; HDF5 raises nothing as the restarted run's objects close (an
+    error there, unraisable, once preceded a segfault of the test process)."""
+    import gc
+    errors = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: errors.append(repr(u.exc_value)))
     p, out = _start(tmp_path)
     time.sleep(0.3)
     p.send_signal(signal.SIGKILL)
@@ -126,6 +132,8 @@ def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path):
     with h5py.File(out / "ck.h5", "r") as f:           # a plain reader, once it is closed
         t = f["frames/time"][...]
     assert len(t) == frames_ck + 2 and t[-1] == pytest.approx(t_ck + 2e-6, rel=1e-9)
+    gc.collect()
+    assert errors == []
 
 
 @pytest.mark.parametrize("eoa_at", ["at the last frame", "past the end"])
