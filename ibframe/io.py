@@ -168,16 +168,16 @@ def clear_swmr_mark(path) -> bool:
         return False
     data, n = bytearray(sb[0]), sb[1]
     data[11] = 0
-    size_of_offsets = data[9]
-    at = 12 + 2 * size_of_offsets   # base address, superblock extension address, then the EOA
-    eoa = int.from_bytes(data[at:at + size_of_offsets], "little")
-    eof = os.path.getsize(path)
+    o = data[9]                     # size of offsets: base address, extension address, EOA
+    base = int.from_bytes(data[12:12 + o], "little")
+    eoa = int.from_bytes(data[12 + 2 * o:12 + 3 * o], "little")      # relative to the base
+    eof = os.path.getsize(path) - base
     eoa_new = max(eoa, eof)
-    data[at:at + size_of_offsets] = eoa_new.to_bytes(size_of_offsets, "little")
+    data[12 + 2 * o:12 + 3 * o] = eoa_new.to_bytes(o, "little")
     data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
     with open(path, "r+b") as fh:
         if eof < eoa_new:
-            fh.truncate(eoa_new)    # pads with zeros: space the killed writer had allocated
+            fh.truncate(base + eoa_new)     # zeros: space the killed writer had allocated
         fh.write(bytes(data))
         fh.flush()
         os.fsync(fh.fileno())
