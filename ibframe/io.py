@@ -32,8 +32,9 @@ axis of the datasets may differ by one while a frame is being appended). A run t
 normally (or by Ctrl-C) closes the file, which plain ``h5py.File(path)`` then opens. A run killed
 outright leaves the file marked "open for writing": ``swmr=True`` readers still read it, and
 ``ibframe run --restart`` clears the mark, and sets the superblock's end of allocated space to
-the file's size, which a writer killed in mid-flush can leave short of its last chunks or past its
-end (:func:`clear_swmr_mark`), once it has checked that the process that wrote it is gone.
+max(itself, the file's size), which a writer killed in mid-flush can leave short of its last
+chunks or past the end (:func:`clear_swmr_mark`), once it has checked that the process that wrote
+it is gone and that the frames it keeps are all in the file.
 """
 from __future__ import annotations
 
@@ -121,11 +122,12 @@ _SIGNATURE = b"\x89HDF\r\n\x1a\n"
 def _superblock(path):
     """(bytes of the version 2/3 superblock at offset 0, its length) or None."""
     with open(path, "rb") as fh:
-        head = fh.read(64)
-    if len(head) < 16 or head[:8] != _SIGNATURE or head[8] not in (2, 3):
+        head = fh.read(12 + 4 * 32 + 4)         # the longest: offsets of 32 bytes
+    if len(head) < 16 or head[:8] != _SIGNATURE or head[8] not in (2, 3) \
+            or head[9] not in (2, 4, 8, 16, 32):
         return None
     n = 12 + 4 * head[9] + 4          # fixed fields, four addresses, checksum
-    return head[:n], n
+    return (head[:n], n) if len(head) >= n else None
 
 
 def superblock_checksum_ok(path) -> bool:
@@ -156,13 +158,13 @@ def clear_swmr_mark(path) -> bool:
     """Clear the "file open for writing" flags that a SWMR writer killed before it closed the
     file leaves in the superblock (what HDF5's ``h5clear -s`` does: the consistency-flags byte
     set to 0 and the superblock checksum recomputed), and make the superblock's end of allocated
-    space (EOA) cover every byte of the file: EOA = max(EOA, EOF), the file padded with zeros
-    up to an EOA beyond its end. A writer killed while it flushed a frame can leave its
-    superblock with an EOA short of chunks that the file's index already points to, or ahead of
-    the bytes it had written. Left short, HDF5 allocates new space over those chunks on
-    reopening ("addr overflow" errors when the datasets close, and a damaged file); left ahead,
-    it refuses to open the file ("truncated file"). Call only when the writer is gone. Returns
-    whether anything was changed."""
+    space (EOA) cover every byte of the file: EOA = max(EOA, EOF), the file padded with zeros up
+    to an EOA beyond its end (HDF5's ``h5clear --increment=C`` sets max(EOA, EOF) + C). A writer
+    killed while it flushed a frame can leave its superblock with an EOA short of chunks that
+    the file's index already points to, or ahead of the bytes it had written. Left short, HDF5
+    allocates new space over those chunks on reopening ("addr overflow" errors when the datasets
+    close, and a damaged file); left ahead, it refuses to open the file ("truncated file"). Call
+    only when the writer is gone. Returns whether anything was changed."""
     sb = _superblock(path)
     if sb is None or sb[0][11] == 0:
         return False
@@ -188,6 +190,33 @@ def being_written(path) -> "int | None":
     """The process id of a live run writing ``path`` now (the file carries the "open for
     writing" mark and its writer is alive on this host), else None."""
     return _writer_alive(path) if _marked(path) else None
+
+
+def _kept_data_past_end(path, frames: int) -> "str | None":
+    """For a killed writer's file: which chunk of its first ``frames`` frames (those a restart
+    keeps) lies past the end of the file, as text, or None when all of them are in it. Such a
+    file was cut short (a copy, a full disk), not only left with a stale superblock, and padding
+    it (:func:`clear_swmr_mark`) would turn those frames into zeros without a word. Read in SWMR
+    mode, which does not check the superblock's end; a file that does not open is reported."""
+    size = os.path.getsize(path)
+    found = []
+
+    def visit(name, obj):
+        if found or not isinstance(obj, h5py.Dataset) or obj.chunks is None \
+                or not obj.maxshape or obj.maxshape[0] is not None:
+            return
+        for k in range(obj.id.get_num_chunks()):
+            info = obj.id.get_chunk_info(k)
+            if info.chunk_offset[0] < frames and info.byte_offset + info.size > size:
+                found.append(f"/{name} of frame {info.chunk_offset[0]} ends at byte "
+                             f"{info.byte_offset + info.size}, past the file's {size}")
+                return
+    try:
+        with h5py.File(path, "r", swmr=True) as f:
+            f.visititems(visit)
+    except (OSError, RuntimeError, KeyError) as exc:
+        return f"it does not open ({exc})"
+    return found[0] if found else None
 
 
 def _marked(path) -> bool:
@@ -286,6 +315,11 @@ class OutputWriter:
             if pid is not None:
                 raise SimulationError(f"output file {str(self.path)!r} is being written by "
                                       f"process {pid}; stop that run first") from None
+            cut = _kept_data_past_end(self.path, frames)
+            if cut is not None:
+                raise SimulationError(f"output file {str(self.path)!r} is truncated: {cut}; it "
+                                      "cannot be continued (a copy taken while it was written, "
+                                      "or a full disk?)") from None
             clear_swmr_mark(self.path)       # its writer was killed before it closed the file
             try:
                 self.f = h5py.File(self.path, "a", libver="latest")

@@ -136,46 +136,84 @@ def test_sigkill_leaves_readable_output_and_a_restartable_checkpoint(tmp_path, m
     assert errors == []
 
 
+def _killed_state(path, eoa=None, cut=None):
+    """Make a run's file look like a killed SWMR writer's: the "open for writing" mark set, the
+    superblock's EOA (8-byte offsets: base, extension, then the EOA) moved to ``eoa``, the
+    checksum recomputed, and the file cut to ``cut`` bytes."""
+    from ibframe.io import _lookup3, _superblock
+    data, n = _superblock(path)
+    data = bytearray(data)
+    data[11] = 5                                    # SWMR writer: file open for writing
+    if eoa is not None:
+        data[28:36] = eoa.to_bytes(8, "little")
+    data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
+    with open(path, "r+b") as fh:
+        fh.write(bytes(data))
+        if cut is not None:
+            fh.truncate(cut)
+
+
+def _chunk_start(path, name, frame):
+    with h5py.File(path, "r", swmr=True) as f:
+        return f[name].id.get_chunk_info(frame).byte_offset
+
+
 @pytest.mark.parametrize("eoa_at", ["at the last frame", "past the end"])
 def test_restart_repairs_the_end_of_space_a_killed_writer_left(tmp_path, monkeypatch, eoa_at):
     """A writer killed while it flushed a frame can leave the superblock's end of allocated space
-    (EOA) short of chunks that the file's index points to (3 of 20 runs killed at random here,
-    with the other core busy, left it at the start of the last frame's velocity chunk; CI, twice:
+    (EOA) short of chunks that the file's index points to (5 of 60 runs killed at random here,
+    with both cores busy, left it at the start of the last frame's velocity chunk; CI, twice:
     "addr overflow" when the restarted run's datasets closed, then a segfault in the same process
     at the next file it closed) or past the bytes it wrote (HDF5: "truncated file"). Both made
-    here from a run's file: the "open for writing" mark set, the EOA at the start of the last
-    frame's velocity chunk or 50000 bytes past the end, the checksum recomputed. The restart
-    sets the EOA to the file's size (padding it), raises no HDF5 error on any close, and its
-    file equals an uninterrupted run's frame for frame, bit for bit."""
+    here from a run's file (:func:`_killed_state`). clear_swmr_mark on a copy: the mark cleared,
+    EOA = max(EOA, file size), the file padded to it, the checksum right. The restart raises no
+    HDF5 error on any close, and its file equals an uninterrupted run's frame for frame, bit for
+    bit."""
     import gc
-    from ibframe.io import _lookup3, _superblock
+    import shutil
+
+    from ibframe.io import _superblock, clear_swmr_mark, superblock_checksum_ok
     a, c = tmp_path / "a", tmp_path / "c"
     ibframe.build(scene("lbm")).run(duration=1.7e-6, progress=False, directory=a)
     ibframe.build(scene("lbm")).run(progress=False, directory=c)
     path = a / "ck.h5"
-    with h5py.File(path) as f:
-        v = f["frames/velocity"]
-        last = v.id.get_chunk_info(v.shape[0] - 1).byte_offset
-    data, n = _superblock(path)
-    data = bytearray(data)
-    eoa = last if eoa_at == "at the last frame" else path.stat().st_size + 50000
-    data[11] = 5                                    # SWMR writer: file open for writing
-    data[28:36] = eoa.to_bytes(8, "little")         # base, extension, then the EOA (8-byte)
-    data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
-    with open(path, "r+b") as fh:
-        fh.write(bytes(data))
+    size = path.stat().st_size
+    last = _chunk_start(path, "frames/velocity", -1 % 6)       # 6 frames: 0, 0.4, ..., 1.7 us
+    eoa = last if eoa_at == "at the last frame" else size + 50000
+    _killed_state(path, eoa=eoa)
+    copy = tmp_path / "copy.h5"
+    shutil.copy(path, copy)
+    assert clear_swmr_mark(copy)
+    data, n = _superblock(copy)
+    assert data[11] == 0 and superblock_checksum_ok(copy)
+    assert int.from_bytes(data[28:36], "little") == max(eoa, size) == copy.stat().st_size
     errors = []
     monkeypatch.setattr(sys, "unraisablehook", lambda u: errors.append(repr(u.exc_value)))
     ck = sorted(a.glob("ck_step*.ckpt.h5"))[0]      # at 1 us: the frames after it are dropped
     ibframe.build(scene("lbm")).run(progress=False, directory=a, restart=ck)
     gc.collect()
     assert errors == []
-    data, n = _superblock(path)
-    assert data[11] == 0 and int.from_bytes(data[28:36], "little") == path.stat().st_size
     fa, fc = frames(path), frames(c / "ck.h5")
     assert set(fa) == set(fc) and len(fa["time"]) == 9
     for k in fa:
         np.testing.assert_array_equal(fa[k], fc[k], err_msg=k)
+
+
+def test_restart_refuses_a_killed_writer_s_file_cut_inside_the_frames_it_keeps(tmp_path):
+    """A marked file cut short inside the frames a restart keeps (a copy taken while it was
+    written, a full disk) is refused, naming the first chunk past the end, and left as it was:
+    padding it would turn those frames into zeros (raw chunks carry no checksum)."""
+    a = tmp_path / "a"
+    ibframe.build(scene("lbm")).run(duration=1.7e-6, progress=False, directory=a)
+    path = a / "ck.h5"
+    cut = _chunk_start(path, "frames/velocity", 1) + 100       # inside frame 1 (0.4 us)
+    _killed_state(path, cut=cut)
+    before = path.read_bytes()
+    ck = sorted(a.glob("ck_step*.ckpt.h5"))[0]      # at 1 us: keeps frames 0-2
+    with pytest.raises(ibframe.SimulationError, match=r"is truncated: (/\S+ of frame [0-2] ends "
+                       r"at byte \d+, past the file's \d+|it does not open)"):
+        ibframe.build(scene("lbm")).run(progress=False, directory=a, restart=ck)
+    assert path.read_bytes() == before
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
