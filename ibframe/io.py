@@ -168,7 +168,7 @@ def clear_swmr_mark(path) -> bool:
     sb = _superblock(path)
     if sb is None or sb[0][11] == 0:
         return False
-    data, n = bytearray(sb[0]), sb[1]
+    data = bytearray(sb[0])
     data[11] = 0
     o = data[9]                     # size of offsets: base address, extension address, EOA
     base = int.from_bytes(data[12:12 + o], "little")
@@ -176,14 +176,23 @@ def clear_swmr_mark(path) -> bool:
     eof = os.path.getsize(path) - base
     eoa_new = max(eoa, eof)
     data[12 + 2 * o:12 + 3 * o] = eoa_new.to_bytes(o, "little")
+    # zeros past the end: space the killed writer had allocated
+    _write_superblock(path, data, pad_to=base + eoa_new if eof < eoa_new else None)
+    return True
+
+
+def _write_superblock(path, data: bytearray, pad_to: "int | None" = None) -> None:
+    """Write the version 2/3 superblock ``data`` (as :func:`_superblock` returns it, edited) at
+    offset 0 with its checksum recomputed, the file first padded with zeros to ``pad_to``
+    bytes if given; flushed to disk."""
+    n = len(data)
     data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
     with open(path, "r+b") as fh:
-        if eof < eoa_new:
-            fh.truncate(base + eoa_new)     # zeros: space the killed writer had allocated
+        if pad_to is not None:
+            fh.truncate(pad_to)
         fh.write(bytes(data))
         fh.flush()
         os.fsync(fh.fileno())
-    return True
 
 
 def being_written(path) -> "int | None":

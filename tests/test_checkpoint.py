@@ -140,17 +140,14 @@ def _killed_state(path, eoa=None, cut=None):
     """Make a run's file look like a killed SWMR writer's: the "open for writing" mark set, the
     superblock's EOA (8-byte offsets: base, extension, then the EOA) moved to ``eoa``, the
     checksum recomputed, and the file cut to ``cut`` bytes."""
-    from ibframe.io import _lookup3, _superblock
-    data, n = _superblock(path)
-    data = bytearray(data)
+    from ibframe.io import _superblock, _write_superblock
+    data = bytearray(_superblock(path)[0])
     data[11] = 5                                    # SWMR writer: file open for writing
     if eoa is not None:
         data[28:36] = eoa.to_bytes(8, "little")
-    data[n - 4:n] = _lookup3(bytes(data[:n - 4])).to_bytes(4, "little")
-    with open(path, "r+b") as fh:
-        fh.write(bytes(data))
-        if cut is not None:
-            fh.truncate(cut)
+    _write_superblock(path, data)
+    if cut is not None:
+        os.truncate(path, cut)
 
 
 def _chunk_start(path, name, frame):
@@ -178,7 +175,7 @@ def test_restart_repairs_the_end_of_space_a_killed_writer_left(tmp_path, monkeyp
     ibframe.build(scene("lbm")).run(progress=False, directory=c)
     path = a / "ck.h5"
     size = path.stat().st_size
-    last = _chunk_start(path, "frames/velocity", -1 % 6)       # 6 frames: 0, 0.4, ..., 1.7 us
+    last = _chunk_start(path, "frames/velocity", 5)       # 6 frames: 0, 0.4, ..., 1.7 us
     eoa = last if eoa_at == "at the last frame" else size + 50000
     _killed_state(path, eoa=eoa)
     copy = tmp_path / "copy.h5"
